@@ -1,0 +1,35 @@
+"""Analytic BRDF models in JAX, and the tabulated (MERL) and scattered-sample formats.
+
+Conventions: local shading frame with z the normal; `wi` towards the light, `wo` towards
+the viewer, both unit and pointing away from the surface; `eval` returns f_r in 1/sr
+without the cosine, linear RGB, exactly 0 when either direction is at or below the horizon.
+Importing this package does not load Mitsuba.
+"""
+
+from ._model import BRDFModel, Parameter, Params
+from .errors import (
+    BRDFError,
+    DataFormatError,
+    FitError,
+    InvalidParameterError,
+    LLVMUnavailableError,
+    OutputError,
+    UnknownNameError,
+)
+from .registry import MODELS, get_model, parse_model_list
+
+__all__ = [
+    "MODELS",
+    "BRDFError",
+    "BRDFModel",
+    "DataFormatError",
+    "FitError",
+    "InvalidParameterError",
+    "LLVMUnavailableError",
+    "OutputError",
+    "Parameter",
+    "Params",
+    "UnknownNameError",
+    "get_model",
+    "parse_model_list",
+]

@@ -1,0 +1,113 @@
+"""The value types every model is made of: `Parameter` and `BRDFModel`."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+
+from .errors import InvalidParameterError
+
+Params = Mapping[str, jnp.ndarray]
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One physical parameter of a model.
+
+    `colour` parameters are RGB triples, the others scalars shared by the channels.
+    The allowed range is [lower, upper], or (lower, upper] when `lower_open`.
+    `plausible_upper` bounds the range in which the model conserves energy (tests use it).
+    """
+
+    name: str
+    colour: bool
+    lower: float
+    upper: float
+    description: str
+    lower_open: bool = False
+    default: float = 0.5
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return (3,) if self.colour else ()
+
+    def range_text(self) -> str:
+        upper = "inf)" if math.isinf(self.upper) else f"{self.upper:g}]"
+        return f"{'(' if self.lower_open else '['}{self.lower:g}, {upper}"
+
+    def contains(self, value: np.ndarray) -> bool:
+        above = value > self.lower if self.lower_open else value >= self.lower
+        return bool(np.all(above) and np.all(value <= self.upper))
+
+
+@dataclass(frozen=True)
+class BRDFModel:
+    """An analytic BRDF: a name, its exact formula, its parameters and a pure JAX `eval`.
+
+    ``eval(params, wi, wo)`` takes a mapping of parameter name -> array (RGB parameters of
+    shape (3,), scalars of shape ()) and direction batches of shape (..., 3); it returns f_r
+    (1/sr, no cosine) of shape (..., 3). It does not validate: call `validate` at the boundary.
+    """
+
+    name: str
+    formula: str
+    parameters: tuple[Parameter, ...]
+    eval_fn: Callable[[Params, jnp.ndarray, jnp.ndarray], jnp.ndarray]
+    energy_note: str = ""
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.parameters)
+
+    def parameter(self, name: str) -> Parameter:
+        for p in self.parameters:
+            if p.name == name:
+                return p
+        raise InvalidParameterError(
+            f"model {self.name!r} has no parameter {name!r} (has {', '.join(self.parameter_names)})"
+        )
+
+    def eval(self, params: Params, wi: jnp.ndarray, wo: jnp.ndarray) -> jnp.ndarray:
+        return self.eval_fn(params, wi, wo)
+
+    def validate(self, params: Mapping[str, object]) -> dict[str, np.ndarray]:
+        """Check names, shapes, finiteness and ranges; return float64 numpy arrays.
+
+        A scalar given for a colour parameter is broadcast to RGB.
+        """
+        unknown = set(params) - set(self.parameter_names)
+        if unknown:
+            raise InvalidParameterError(
+                f"model {self.name!r} has no parameter(s) {', '.join(sorted(unknown))} "
+                f"(has {', '.join(self.parameter_names)})"
+            )
+        checked: dict[str, np.ndarray] = {}
+        for p in self.parameters:
+            if p.name not in params:
+                raise InvalidParameterError(f"model {self.name!r}: parameter {p.name!r} is missing")
+            value = np.asarray(params[p.name], dtype=np.float64)
+            if p.colour and value.shape == ():
+                value = np.full(3, float(value))
+            if value.shape != p.shape:
+                raise InvalidParameterError(
+                    f"model {self.name!r}: {p.name} must have shape {p.shape or 'scalar'}, "
+                    f"got {value.shape}"
+                )
+            if not np.all(np.isfinite(value)) or not p.contains(value):
+                raise InvalidParameterError(
+                    f"model {self.name!r}: {p.name}={value.tolist()} is outside {p.range_text()}"
+                )
+            checked[p.name] = value
+        return checked
+
+    def default_params(self) -> dict[str, np.ndarray]:
+        """Each parameter at its documented default (a mid-range, plausible material)."""
+        return {p.name: np.full(p.shape, p.default) for p in self.parameters}
+
+
+def albedo_parameter(name: str, description: str, default: float) -> Parameter:
+    return Parameter(name, True, 0.0, math.inf, description, default=default)

@@ -1,0 +1,38 @@
+"""The one registry of analytic models: name -> `BRDFModel`, cheapest first.
+
+It drives the CLI choices, the test parametrisation and the Mitsuba plugin registration.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from types import MappingProxyType
+
+from . import blinn_phong, lambert, phong, torrance_sparrow
+from ._model import BRDFModel
+from .errors import UnknownNameError
+
+MODELS: Mapping[str, BRDFModel] = MappingProxyType(
+    {m.MODEL.name: m.MODEL for m in (lambert, phong, blinn_phong, torrance_sparrow)}
+)
+"""Registered models in order of evaluation cost (lambert < phong < blinn-phong < torrance-sparrow)."""
+
+
+def get_model(name: str | BRDFModel) -> BRDFModel:
+    """The model called `name` (a `BRDFModel` is returned as is)."""
+    if isinstance(name, BRDFModel):
+        return name
+    try:
+        return MODELS[name]
+    except KeyError:
+        raise UnknownNameError(
+            f"unknown model {name!r} (choose from {', '.join(MODELS)})"
+        ) from None
+
+
+def parse_model_list(text: str) -> tuple[BRDFModel, ...]:
+    """Models from a comma-separated list such as 'phong,blinn-phong'."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise UnknownNameError(f"no model named in {text!r} (choose from {', '.join(MODELS)})")
+    return tuple(get_model(n) for n in names)

@@ -1,0 +1,3 @@
+"""Fitting analytic BRDFs to reflectance data: solvers, metrics, tables and the CLI."""
+
+__all__: list[str] = []
