@@ -1,0 +1,471 @@
+"""Mitsuba 3 BSDF plugins of the analytic models (one per registry entry) and of MERL tables.
+
+Plugin names: ``brdf_<model>`` with ``-`` replaced by ``_`` (``brdf_lambert``, ``brdf_phong``,
+``brdf_blinn_phong``, ``brdf_torrance_sparrow``) and ``merl_table``. They exist only after
+`register_plugins()` (explicit, idempotent; `render` calls it).
+
+Conventions. Mitsuba's ``si.wi`` is the model's ``wi`` and Mitsuba's ``wo`` argument the
+model's ``wo``, the same mapping the virtual gonioreflectometer uses; every model is
+reciprocal, so this is also the physical assignment (Mitsuba's ``si.wi`` points to the
+camera). ``eval`` returns f_r * cos(theta_o), cos of Mitsuba's ``wo``, 0 when either
+direction is at or below the horizon (one-sided, front side only).
+
+Sampling: with probability ``p_lobe = a_s / (a_d + a_s)`` the specular lobe is sampled,
+otherwise the cosine hemisphere. ``a_d = mean(kd)``; ``a_s = mean(ks)`` for Phong and
+Blinn-Phong and ``mean(ks) * (f0 + (1 - f0) / 21)`` for Torrance-Sparrow (the cosine-weighted
+hemispherical mean of Schlick's F). Lobes: Phong, cos^n about the mirror direction,
+pdf (n+1)/(2 pi) cos^n; Blinn-Phong, half vector with pdf_h (n+1)/(2 pi) (n.h)^n; Beckmann,
+half vector with pdf_h D(h) (n.h); a half-vector pdf maps to wo by 1 / (4 wo.h). ``pdf`` is
+the same mixture density, so ``sample`` and ``pdf`` agree exactly.
+
+The tabulated plugin looks up the nearest MERL bin (reference reader's index math, in Dr.Jit
+float32); missing (NaN or negative) cells render as 0; it samples the cosine hemisphere.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from brdf.errors import DataFormatError
+from brdf.registry import MODELS, get_model
+
+from ._mitsuba import load_mitsuba
+
+TABLE_PLUGIN = "merl_table"
+MERL_RES = (90, 90, 180)  # theta_half, theta_diff, phi_diff
+_INV_PI = 1.0 / math.pi
+_SCHLICK_MEAN = 1.0 / 21.0  # integral of (1 - mu)^5 2 mu dmu over [0, 1]
+
+
+def plugin_name(model_name: str) -> str:
+    """Mitsuba plugin name of a registry model: ``brdf_<name>`` with ``-`` -> ``_``."""
+    return "brdf_" + get_model(model_name).name.replace("-", "_")
+
+
+def model_bsdf_dict(model_name: str, params: Mapping[str, object]) -> dict:
+    """Mitsuba BSDF dict of `model_name` with `params` (validated; RGB as lists of 3 floats)."""
+    model = get_model(model_name)
+    checked = model.validate(params)
+    bsdf: dict = {"type": plugin_name(model.name)}
+    for p in model.parameters:
+        value = checked[p.name]
+        bsdf[p.name] = [float(v) for v in value] if p.colour else float(value)
+    return bsdf
+
+
+def table_bsdf_dict(table) -> dict:
+    """Mitsuba BSDF dict rendering a MERL table (a `MERLTable` or its (90, 90, 180, 3) values).
+
+    NaN (missing) and negative cells become 0; values are stored as float32.
+    """
+    values = np.asarray(getattr(table, "values", table), dtype=np.float64)
+    if values.shape != (*MERL_RES, 3):
+        raise DataFormatError(
+            f"MERL table values must have shape (90, 90, 180, 3), got {values.shape}"
+        )
+    if np.isinf(values).any():
+        raise DataFormatError("MERL table has infinite values")
+    clean = np.where(np.isnan(values) | (values < 0), 0.0, values).astype(np.float32)
+    mi = load_mitsuba()
+    return {"type": TABLE_PLUGIN, "values": mi.TensorXf(clean.reshape(-1, 3))}
+
+
+# --- Dr.Jit twins of the JAX models ---------------------------------------------------------
+# Each takes (p, wi, wo) with p a dict of Dr.Jit values (RGB as mi.Color3f, scalars mi.Float)
+# and returns f_r (no cosine, no horizon mask) as mi.Color3f.
+
+
+def _diffuse(mi, p, wi, wo):
+    return p["kd"] * _INV_PI
+
+
+def _pow(dr, x, n):
+    """max(0, x)^n, exactly 0 where x <= 0."""
+    positive = x > 0
+    return dr.select(positive, dr.exp(n * dr.log(dr.select(positive, x, 1.0))), 0.0)
+
+
+def _phong(mi, p, wi, wo):
+    import drjit as dr
+
+    n = p["exponent"]
+    mirror = mi.Vector3f(-wi.x, -wi.y, wi.z)
+    lobe = (n + 2.0) / (2.0 * dr.pi) * _pow(dr, dr.dot(mirror, wo), n)
+    return _diffuse(mi, p, wi, wo) + p["ks"] * lobe
+
+
+def _half(dr, mi, wi, wo):
+    v = wi + wo
+    norm2 = dr.squared_norm(v)
+    ok = norm2 > 0
+    return dr.select(ok, v * dr.rsqrt(dr.select(ok, norm2, 1.0)), mi.Vector3f(0, 0, 1))
+
+
+def _blinn_phong(mi, p, wi, wo):
+    import drjit as dr
+
+    n = p["exponent"]
+    h = _half(dr, mi, wi, wo)
+    lobe = (n + 8.0) / (8.0 * dr.pi) * _pow(dr, h.z, n)
+    return _diffuse(mi, p, wi, wo) + p["ks"] * lobe
+
+
+_COS_FLOOR = 1e-9
+
+
+def _beckmann(dr, cos_h, m):
+    c = dr.maximum(cos_h, _COS_FLOOR)
+    c2 = c * c
+    log_d = -(1.0 - c2) / (c2 * m * m) - math.log(math.pi) - 2.0 * dr.log(m) - 4.0 * dr.log(c)
+    return dr.select(cos_h > 0, dr.exp(log_d), 0.0)
+
+
+def _torrance_sparrow(mi, p, wi, wo):
+    import drjit as dr
+
+    h = _half(dr, mi, wi, wo)
+    cos_h = h.z
+    cos_i = dr.maximum(wi.z, _COS_FLOOR)
+    cos_o = dr.maximum(wo.z, _COS_FLOOR)
+    wo_h = dr.maximum(dr.dot(wo, h), _COS_FLOOR)
+    c = dr.maximum(cos_h, 0.0)
+    g = dr.minimum(1.0, dr.minimum(2.0 * c * cos_o / wo_h, 2.0 * c * cos_i / wo_h))
+    f0 = p["f0"]
+    fresnel = f0 + (1.0 - f0) * dr.power(dr.clip(1.0 - wo_h, 0.0, 1.0), 5)
+    lobe = _beckmann(dr, cos_h, p["roughness"]) * g * fresnel / (4.0 * cos_i * cos_o)
+    return _diffuse(mi, p, wi, wo) + p["ks"] * lobe
+
+
+# --- Lobe sampling: (mi, p, wi, u2) -> wo and (mi, p, wi, wo) -> pdf(wo) over solid angle --------
+
+
+def _lobe_frame_sample(mi, cos_t, u):
+    import drjit as dr
+
+    sin_t = dr.safe_sqrt(1.0 - cos_t * cos_t)
+    s, c = dr.sincos(2.0 * dr.pi * u)
+    return mi.Vector3f(sin_t * c, sin_t * s, cos_t)
+
+
+def _phong_sample(mi, p, wi, u2):
+    import drjit as dr
+
+    cos_a = dr.power(u2.x, 1.0 / (p["exponent"] + 1.0))
+    mirror = mi.Vector3f(-wi.x, -wi.y, wi.z)
+    return mi.Frame3f(mirror).to_world(_lobe_frame_sample(mi, cos_a, u2.y))
+
+
+def _phong_pdf(mi, p, wi, wo):
+    import drjit as dr
+
+    n = p["exponent"]
+    mirror = mi.Vector3f(-wi.x, -wi.y, wi.z)
+    return (n + 1.0) / (2.0 * dr.pi) * _pow(dr, dr.dot(mirror, wo), n)
+
+
+def _reflect(dr, wi, h):
+    return 2.0 * dr.dot(wi, h) * h - wi
+
+
+def _half_pdf_to_wo(dr, mi, pdf_h_fn, p, wi, wo):
+    h = _half(dr, mi, wi, wo)
+    wo_h = dr.dot(wo, h)
+    ok = (wo_h > 0) & (h.z > 0)
+    return dr.select(ok, pdf_h_fn(dr, p, h.z) / (4.0 * dr.select(ok, wo_h, 1.0)), 0.0)
+
+
+def _blinn_pdf_h(dr, p, cos_h):
+    n = p["exponent"]
+    return (n + 1.0) / (2.0 * dr.pi) * _pow(dr, cos_h, n)
+
+
+def _blinn_phong_sample(mi, p, wi, u2):
+    import drjit as dr
+
+    cos_h = dr.power(u2.x, 1.0 / (p["exponent"] + 1.0))
+    return _reflect(dr, wi, _lobe_frame_sample(mi, cos_h, u2.y))
+
+
+def _blinn_phong_pdf(mi, p, wi, wo):
+    import drjit as dr
+
+    return _half_pdf_to_wo(dr, mi, _blinn_pdf_h, p, wi, wo)
+
+
+def _beckmann_pdf_h(dr, p, cos_h):
+    return _beckmann(dr, cos_h, p["roughness"]) * dr.maximum(cos_h, 0.0)
+
+
+def _beckmann_sample(mi, p, wi, u2):
+    import drjit as dr
+
+    m = p["roughness"]
+    tan2 = -m * m * dr.log(dr.maximum(1.0 - u2.x, 1e-12))
+    cos_h = dr.rsqrt(1.0 + tan2)
+    return _reflect(dr, wi, _lobe_frame_sample(mi, cos_h, u2.y))
+
+
+def _beckmann_pdf(mi, p, wi, wo):
+    import drjit as dr
+
+    return _half_pdf_to_wo(dr, mi, _beckmann_pdf_h, p, wi, wo)
+
+
+def _mean(dr, c):
+    return (c.x + c.y + c.z) / 3.0
+
+
+def _albedo_ks(mi, p):
+    import drjit as dr
+
+    return _mean(dr, p["ks"])
+
+
+def _albedo_ks_schlick(mi, p):
+    import drjit as dr
+
+    f0 = p["f0"]
+    return _mean(dr, p["ks"]) * (f0 + (1.0 - f0) * _SCHLICK_MEAN)
+
+
+@dataclass(frozen=True)
+class DrJitTwin:
+    """The Dr.Jit version of a registry model: f_r and (for specular models) its lobe sampler."""
+
+    f_r: Callable
+    lobe_sample: Callable | None = None
+    lobe_pdf: Callable | None = None
+    lobe_albedo: Callable | None = None
+
+
+TWINS: Mapping[str, DrJitTwin] = {
+    "lambert": DrJitTwin(_diffuse),
+    "phong": DrJitTwin(_phong, _phong_sample, _phong_pdf, _albedo_ks),
+    "blinn-phong": DrJitTwin(_blinn_phong, _blinn_phong_sample, _blinn_phong_pdf, _albedo_ks),
+    "torrance-sparrow": DrJitTwin(
+        _torrance_sparrow, _beckmann_sample, _beckmann_pdf, _albedo_ks_schlick
+    ),
+}
+"""Registry model name -> Dr.Jit twin. `register_plugins` fails on a model missing here."""
+
+
+# --- Plugin classes (built once Mitsuba is loaded) -------------------------------------------
+
+
+@functools.cache
+def _plugin_classes():
+    mi = load_mitsuba()
+    import drjit as dr
+
+    diffuse_flag = mi.BSDFFlags.DiffuseReflection
+    glossy_flag = mi.BSDFFlags.GlossyReflection
+    front = mi.BSDFFlags.FrontSide
+
+    def sample_sample_record(wo, pdf, lobe_chosen):
+        bs = dr.zeros(mi.BSDFSample3f)
+        bs.wo = wo
+        bs.pdf = pdf
+        bs.eta = 1.0
+        bs.sampled_type = dr.select(lobe_chosen, mi.UInt32(+glossy_flag), mi.UInt32(+diffuse_flag))
+        bs.sampled_component = dr.select(lobe_chosen, mi.UInt32(1), mi.UInt32(0))
+        return bs
+
+    class AnalyticBSDF(mi.BSDF):
+        """A registry model as a Mitsuba BSDF (see the module docstring for conventions)."""
+
+        def __init__(self, props, model_name):
+            mi.BSDF.__init__(self, props)
+            self.model = get_model(model_name)
+            self.twin = TWINS[model_name]
+            raw = {}
+            for p in self.model.parameters:
+                if not props.has_property(p.name):
+                    raw[p.name] = self.model.default_params()[p.name]
+                elif p.colour:
+                    raw[p.name] = np.asarray(props[p.name], dtype=np.float64)
+                else:
+                    raw[p.name] = float(props[p.name])
+            checked = self.model.validate(raw)
+            self.params = {
+                p.name: mi.Color3f(*(float(v) for v in checked[p.name]))
+                if p.colour
+                else mi.Float(float(checked[p.name]))
+                for p in self.model.parameters
+            }
+            flags = diffuse_flag | front
+            self.m_components = [diffuse_flag | front]
+            if self.twin.lobe_sample is not None:
+                flags = flags | glossy_flag
+                self.m_components.append(glossy_flag | front)
+            self.m_flags = flags
+
+        def lobe_probability(self):
+            if self.twin.lobe_sample is None:
+                return mi.Float(0.0)
+            a_s = self.twin.lobe_albedo(mi, self.params)
+            total = _mean(dr, self.params["kd"]) + a_s
+            return dr.select(total > 0, a_s / dr.select(total > 0, total, 1.0), 0.0)
+
+        def _pdf(self, wi, wo, p_lobe):
+            pdf = (1.0 - p_lobe) * dr.maximum(wo.z, 0.0) * _INV_PI
+            if self.twin.lobe_pdf is not None:
+                pdf += p_lobe * self.twin.lobe_pdf(mi, self.params, wi, wo)
+            return pdf
+
+        def eval_pdf(self, ctx, si, wo, active=True):
+            wi = si.wi
+            ok = active & (wi.z > 0) & (wo.z > 0)
+            value = self.twin.f_r(mi, self.params, wi, wo) * wo.z
+            pdf = self._pdf(wi, wo, self.lobe_probability())
+            return dr.select(ok, value, 0.0), dr.select(ok, pdf, 0.0)
+
+        def eval(self, ctx, si, wo, active=True):
+            return self.eval_pdf(ctx, si, wo, active)[0]
+
+        def pdf(self, ctx, si, wo, active=True):
+            return self.eval_pdf(ctx, si, wo, active)[1]
+
+        def sample(self, ctx, si, sample1, sample2, active=True):
+            wi = si.wi
+            p_lobe = self.lobe_probability()
+            wo = mi.warp.square_to_cosine_hemisphere(sample2)
+            lobe_chosen = mi.Bool(False)
+            if self.twin.lobe_sample is not None:
+                lobe_chosen = sample1 < p_lobe
+                wo = dr.select(lobe_chosen, self.twin.lobe_sample(mi, self.params, wi, sample2), wo)
+            value, pdf = self.eval_pdf(ctx, si, wo, active)
+            ok = active & (pdf > 0)
+            weight = dr.select(ok, value / dr.select(ok, pdf, 1.0), 0.0)
+            return sample_sample_record(wo, dr.select(ok, pdf, 0.0), lobe_chosen), weight
+
+        def traverse(self, callback):
+            for name, value in self.params.items():
+                callback.put(name, value, mi.ParamFlags.Differentiable)
+
+        def parameters_changed(self, keys):
+            pass
+
+        def to_string(self):
+            values = ", ".join(f"{k}={v}" for k, v in self.params.items())
+            return f"{plugin_name(self.model.name)}[{values}]"
+
+    class TableBSDF(mi.BSDF):
+        """A MERL-format table as a Mitsuba BSDF: nearest bin, missing cells 0, cosine sampling."""
+
+        def __init__(self, props):
+            mi.BSDF.__init__(self, props)
+            if not props.has_property("values"):
+                raise DataFormatError("merl_table: missing 'values' (use table_bsdf_dict)")
+            values = props["values"]
+            if tuple(values.shape) != (math.prod(MERL_RES), 3):
+                raise DataFormatError(
+                    f"merl_table: values shape {tuple(values.shape)} != (1458000, 3)"
+                )
+            self.values = mi.Float(dr.maximum(values.array, 0.0))
+            self.m_flags = diffuse_flag | glossy_flag | front
+            self.m_components = [self.m_flags]
+
+        def lookup(self, wi, wo):
+            return mi.Color3f(
+                *(
+                    dr.gather(mi.Float, self.values, merl_index(mi, wi, wo) * 3 + c)
+                    for c in range(3)
+                )
+            )
+
+        def eval_pdf(self, ctx, si, wo, active=True):
+            wi = si.wi
+            ok = active & (wi.z > 0) & (wo.z > 0)
+            value = self.lookup(wi, wo) * wo.z
+            pdf = dr.maximum(wo.z, 0.0) * _INV_PI
+            return dr.select(ok, value, 0.0), dr.select(ok, pdf, 0.0)
+
+        def eval(self, ctx, si, wo, active=True):
+            return self.eval_pdf(ctx, si, wo, active)[0]
+
+        def pdf(self, ctx, si, wo, active=True):
+            return self.eval_pdf(ctx, si, wo, active)[1]
+
+        def sample(self, ctx, si, sample1, sample2, active=True):
+            wo = mi.warp.square_to_cosine_hemisphere(sample2)
+            value, pdf = self.eval_pdf(ctx, si, wo, active)
+            ok = active & (pdf > 0)
+            weight = dr.select(ok, value / dr.select(ok, pdf, 1.0), 0.0)
+            return sample_sample_record(wo, dr.select(ok, pdf, 0.0), mi.Bool(False)), weight
+
+        def traverse(self, callback):
+            callback.put("values", self.values, mi.ParamFlags.NonDifferentiable)
+
+        def parameters_changed(self, keys):
+            pass
+
+        def to_string(self):
+            return "merl_table[1458000 cells]"
+
+    return AnalyticBSDF, TableBSDF
+
+
+def merl_index(mi, wi, wo):
+    """Flat MERL index (UInt32) of direction pairs, nearest bin, as in MERL's BRDFRead.cpp.
+
+    index = phi_d + theta_d * 180 + theta_h * 180 * 90 with
+    theta_h bin floor(sqrt(theta_h / (pi/2) * 90 * 90)), theta_d bin floor(theta_d / (pi/2) * 90),
+    phi_d in [0, pi) (pi added when negative) with bin floor(phi_d / pi * 180), all clamped.
+    """
+    import drjit as dr
+
+    h = _half(dr, mi, wi, wo)
+    theta_h = dr.acos(dr.clip(h.z, -1.0, 1.0))
+    phi_h = dr.atan2(h.y, h.x)
+    # rotate wi by -phi_h about z, then by -theta_h about y
+    sp, cp = dr.sincos(phi_h)
+    x1 = wi.x * cp + wi.y * sp
+    y1 = -wi.x * sp + wi.y * cp
+    z1 = wi.z
+    st, ct = dr.sincos(theta_h)
+    dx = x1 * ct - z1 * st
+    dy = y1
+    dz = x1 * st + z1 * ct
+    theta_d = dr.acos(dr.clip(dz, -1.0, 1.0))
+    phi_d = dr.atan2(dy, dx)
+    phi_d = dr.select(phi_d < 0, phi_d + dr.pi, phi_d)
+
+    def clamp_int(x, hi):
+        return mi.UInt32(dr.clip(mi.Int32(dr.floor(x)), 0, hi))
+
+    i_th = dr.select(
+        theta_h <= 0, mi.UInt32(0), clamp_int(dr.sqrt(theta_h / (dr.pi / 2) * 90.0 * 90.0), 89)
+    )
+    i_td = clamp_int(theta_d / (dr.pi / 2) * 90.0, 89)
+    i_pd = clamp_int(phi_d / dr.pi * 180.0, 179)
+    return i_pd + i_td * 180 + i_th * 180 * 90
+
+
+@functools.cache
+def _register_once() -> tuple[str, ...]:
+    mi = load_mitsuba()
+    analytic, table = _plugin_classes()
+    missing = [name for name in MODELS if name not in TWINS]
+    if missing:
+        raise NotImplementedError(f"no Dr.Jit twin for model(s) {', '.join(missing)}")
+    names = []
+    for model_name in MODELS:
+        mi.register_bsdf(
+            plugin_name(model_name), functools.partial(analytic, model_name=model_name)
+        )
+        names.append(plugin_name(model_name))
+    mi.register_bsdf(TABLE_PLUGIN, lambda props: table(props))
+    return (*names, TABLE_PLUGIN)
+
+
+def register_plugins() -> tuple[str, ...]:
+    """Register one Mitsuba BSDF plugin per registry model plus ``merl_table``; idempotent.
+
+    Returns the registered plugin names.
+    """
+    return _register_once()
