@@ -20,7 +20,6 @@ class Parameter:
 
     `colour` parameters are RGB triples, the others scalars shared by the channels.
     The allowed range is [lower, upper], or (lower, upper] when `lower_open`.
-    `plausible_upper` bounds the range in which the model conserves energy (tests use it).
     """
 
     name: str
@@ -58,6 +57,8 @@ class BRDFModel:
     parameters: tuple[Parameter, ...]
     eval_fn: Callable[[Params, jnp.ndarray, jnp.ndarray], jnp.ndarray]
     energy_note: str = ""
+    specular_albedo_bound: float = 1.0
+    """Largest directional albedo of the specular term per unit ks (0 for a diffuse-only model)."""
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -103,6 +104,12 @@ class BRDFModel:
                 )
             checked[p.name] = value
         return checked
+
+    def is_physically_plausible(self, params: Mapping[str, object]) -> bool:
+        """True when kd + specular_albedo_bound * ks <= 1 in every channel (energy conserving)."""
+        kd = np.asarray(params["kd"], dtype=np.float64)
+        ks = np.asarray(params.get("ks", 0.0), dtype=np.float64)
+        return bool(np.all(kd + self.specular_albedo_bound * ks <= 1.0))
 
     def default_params(self) -> dict[str, np.ndarray]:
         """Each parameter at its documented default (a mid-range, plausible material)."""

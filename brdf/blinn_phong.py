@@ -26,6 +26,7 @@ MODEL = BRDFModel(
     formula="f_r = kd/pi + ks (n+8)/(8 pi) max(0, n.h)^n, h = normalize(wi + wo), n = exponent",
     parameters=(KD, KS, EXPONENT),
     eval_fn=evaluate,
-    energy_note="the (n+8)/(8 pi) factor is an approximation; albedo <= 1 for kd + ks <= 1 "
-    "(checked numerically in tests)",
+    energy_note="the (n+8)/(8 pi) factor is an approximation: the lobe's albedo peaks at "
+    "1.075 ks (n = 8, normal incidence); energy-conserving for kd + 1.076 ks <= 1",
+    specular_albedo_bound=1.076,
 )

@@ -24,4 +24,5 @@ MODEL = BRDFModel(
     parameters=(KD,),
     eval_fn=evaluate,
     energy_note="directional albedo = kd; energy-conserving for kd <= 1",
+    specular_albedo_bound=0.0,
 )

@@ -17,7 +17,13 @@ from .lambert import diffuse_term
 from .shared import KD, KS
 
 ROUGHNESS = Parameter(
-    "roughness", False, 0.0, 1.0, "Beckmann RMS slope m, dimensionless", lower_open=True, default=0.2
+    "roughness",
+    False,
+    0.0,
+    1.0,
+    "Beckmann RMS slope m, dimensionless",
+    lower_open=True,
+    default=0.2,
 )
 F0 = Parameter("f0", False, 0.0, 1.0, "Schlick reflectance at normal incidence", default=0.5)
 
@@ -26,12 +32,10 @@ def beckmann(cos_h: jnp.ndarray, roughness: jnp.ndarray) -> jnp.ndarray:
     """Beckmann distribution D(h), normalised so that the integral of D cos_h over h is 1."""
     c = jnp.maximum(cos_h, COS_FLOOR)
     c2 = c * c
-    log_d = (
-        -(1.0 - c2) / (c2 * roughness * roughness)
-        - jnp.log(jnp.pi)
-        - 2.0 * jnp.log(roughness)
-        - 4.0 * safe_log(c)
-    )
+    tan2 = (1.0 - c2) / c2
+    # tan^2 * (1/m)^2 rather than tan^2 / m^2: the latter's derivative overflows float32.
+    inv_m = 1.0 / roughness
+    log_d = -tan2 * inv_m * inv_m - jnp.log(jnp.pi) + 2.0 * jnp.log(inv_m) - 4.0 * safe_log(c)
     return jnp.where(cos_h > 0, jnp.exp(log_d), 0.0)
 
 
