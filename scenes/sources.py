@@ -1,0 +1,101 @@
+"""Where reflectance data comes from: MERL files, sample files, or catalog/JSON materials.
+
+A spec is a path to a `.binary` (MERL) or `.npz` (samples) file, a catalog material name,
+or a Mitsuba BSDF dict (JSON text or a `.json` file). Materials are measured on the fly with
+the virtual gonioreflectometer on the MERL grid.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from brdf.errors import InvalidParameterError
+from brdf.merl import MERLTable, read_merl
+from brdf.samples import Samples, read_samples
+
+from .gonio import measure_merl, measure_samples
+
+DATA_SUFFIXES = (".binary", ".npz")
+
+
+def _data_path(spec: object) -> Path | None:
+    if isinstance(spec, os.PathLike) or (
+        isinstance(spec, str) and spec.strip().lower().endswith(DATA_SUFFIXES)
+    ):
+        return Path(spec)
+    return None
+
+
+def load_table(
+    spec: object,
+    *,
+    bin_position: str = "centre",
+    noise: float = 0.0,
+    missing_fraction: float = 0.0,
+    clamp: float | None = None,
+    seed: int = 0,
+) -> MERLTable:
+    """A MERL table from a `.binary` file, or measured from a material (catalog name or JSON).
+
+    The measurement options apply to materials only; a file is read as it is.
+    """
+    path = _data_path(spec)
+    if path is not None:
+        if path.suffix.lower() != ".binary":
+            raise InvalidParameterError(f"{path}: a MERL table needs a .binary file")
+        return read_merl(path)
+    return measure_merl(
+        spec, bin_position=bin_position, noise=noise, missing_fraction=missing_fraction,
+        clamp=clamp, seed=seed,
+    )  # fmt: skip
+
+
+def load_reflectance(
+    spec: object, *, bin_position: str = "centre", stride: int = 1, seed: int = 0
+) -> tuple[str, Samples]:
+    """(material name, samples) from a spec (see the module docstring).
+
+    `.binary` and materials: one sample per MERL cell (every `stride`-th per axis), the
+    cell's pair placed at `bin_position` (a material is also measured there). `.npz`: every
+    `stride`-th sample, weights scaled so their total is kept. Missing samples stay NaN.
+    """
+    if not isinstance(stride, int | np.integer) or stride < 1:
+        raise InvalidParameterError(f"stride: {stride!r}, expected an integer >= 1")
+    path = _data_path(spec)
+    if path is not None and path.suffix.lower() == ".npz":
+        samples = read_samples(path)
+        if stride > 1:
+            kept = samples.subset(slice(None, None, stride))
+            scale = samples.weights.sum() / kept.weights.sum() if kept.weights.sum() > 0 else 1
+            samples = Samples(kept.wi, kept.wo, kept.values, kept.weights * scale,
+                              {**kept.metadata, "stride": int(stride)})  # fmt: skip
+    else:
+        table = load_table(spec, bin_position=bin_position, seed=seed)
+        samples = table.to_samples(bin_position=bin_position, stride=stride)
+    return str(samples.metadata.get("material", "unknown")), samples
+
+
+def synthesize(
+    spec: object,
+    *,
+    n_samples: int | None = None,
+    strategy: str = "uniform",
+    bin_position: str = "centre",
+    noise: float = 0.0,
+    missing_fraction: float = 0.0,
+    clamp: float | None = None,
+    seed: int = 0,
+) -> MERLTable | Samples:
+    """Measure a material: a MERL table, or `n_samples` scattered samples when given."""
+    if n_samples is None:
+        return measure_merl(
+            spec, bin_position=bin_position, noise=noise, missing_fraction=missing_fraction,
+            clamp=clamp, seed=seed,
+        )  # fmt: skip
+    return measure_samples(
+        spec, n_samples, strategy=strategy, noise=noise, missing_fraction=missing_fraction,
+        clamp=clamp, seed=seed,
+    )  # fmt: skip
