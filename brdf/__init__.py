@@ -16,9 +16,33 @@ from .errors import (
     OutputError,
     UnknownNameError,
 )
+from .merl import (
+    BIN_POSITIONS,
+    MERL_SHAPE,
+    MERLTable,
+    cell_weights,
+    grid_directions,
+    lookup,
+    merl_indices,
+    read_merl,
+    write_merl,
+)
 from .registry import MODELS, get_model, parse_model_list
+from .samples import Samples, read_samples, write_samples
 
 __all__ = [
+    "BIN_POSITIONS",
+    "MERL_SHAPE",
+    "MERLTable",
+    "Samples",
+    "cell_weights",
+    "grid_directions",
+    "lookup",
+    "merl_indices",
+    "read_merl",
+    "read_samples",
+    "write_merl",
+    "write_samples",
     "MODELS",
     "BRDFError",
     "BRDFModel",
