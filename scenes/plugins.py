@@ -284,10 +284,10 @@ def _plugin_classes():
             self.twin = TWINS[model_name]
             raw = {}
             for p in self.model.parameters:
-                if not props.has_property(p.name):
+                if p.name not in props:
                     raw[p.name] = self.model.default_params()[p.name]
                 elif p.colour:
-                    raw[p.name] = np.asarray(props[p.name], dtype=np.float64)
+                    raw[p.name] = [float(v) for v in props[p.name]]
                 else:
                     raw[p.name] = float(props[p.name])
             checked = self.model.validate(raw)
@@ -359,7 +359,7 @@ def _plugin_classes():
 
         def __init__(self, props):
             mi.BSDF.__init__(self, props)
-            if not props.has_property("values"):
+            if "values" not in props:
                 raise DataFormatError("merl_table: missing 'values' (use table_bsdf_dict)")
             values = props["values"]
             if tuple(values.shape) != (math.prod(MERL_RES), 3):

@@ -283,7 +283,8 @@ def resolve_reference(spec: str | os.PathLike | Reference) -> Reference:
     from .catalog import get_material
 
     material = get_material(text)
-    return Reference(material.name, dict(material.bsdf), source=f"catalog:{material.name}")
+    bsdf = material.to_dict() if hasattr(material, "to_dict") else dict(material.bsdf)
+    return Reference(material.name, bsdf, source=f"catalog:{material.name}")
 
 
 @dataclass(frozen=True)
