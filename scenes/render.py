@@ -437,10 +437,11 @@ def compare(
                     scene_name, bsdfs[label], spp=spp, resolution=resolution, seed=seed
                 )
                 seconds[label] = time.perf_counter() - start
-                stem = material_dir / f"{scene_name}.{_safe(label)}"
-                write_exr(stem.with_suffix(".exr"), images[label], force=force)
-                write_png(stem.with_suffix(".png"), images[label], exposure=exposure, force=force)
-                paths += [stem.with_suffix(".exr"), stem.with_suffix(".png")]
+                exr_path = material_dir / f"{scene_name}.{_safe(label)}.exr"
+                png_path = material_dir / f"{scene_name}.{_safe(label)}.png"
+                write_exr(exr_path, images[label], force=force)
+                write_png(png_path, images[label], exposure=exposure, force=force)
+                paths += [exr_path, png_path]
                 bar.update(1)
             reference_image = images[REFERENCE_LABEL]
             scene_errors = {f.label: image_errors(reference_image, images[f.label]) for f in fits}

@@ -1,7 +1,7 @@
 """The comparison scenes: a unit sphere (or a low-polygon one) under a few light set-ups.
 
 Every scene has the same camera (perspective, 30 degree field of view, 4.2 units in front of
-the sphere on +z, y up), a black background, a box pixel filter and Mitsuba's ``direct``
+the sphere on +z, y up), a black background (emitters hidden from the camera), a box pixel filter and Mitsuba's ``direct``
 integrator: one bounce of light, with emitter and BSDF sampling combined by MIS. A single
 convex object cannot light itself, so ``direct`` gives the same image as ``path`` and is
 cheaper; under delta lights (point, spot, directional) the only noise is pixel
@@ -43,7 +43,7 @@ def _base(resolution: tuple[int, int], spp: int) -> dict:
     width, height = resolution
     return {
         "type": "scene",
-        "integrator": {"type": "direct"},
+        "integrator": {"type": "direct", "hide_emitters": True},
         "sensor": {
             "type": "perspective",
             "fov": FIELD_OF_VIEW,
