@@ -273,21 +273,33 @@ def _rotate_y(v: np.ndarray, cos_a: np.ndarray, sin_a: np.ndarray) -> np.ndarray
     return np.stack([x * cos_a + z * sin_a, y, z * cos_a - x * sin_a], axis=-1)
 
 
-def grid_directions(bin_position: str = "centre") -> tuple[np.ndarray, np.ndarray]:
-    """wi, wo (90, 90, 180, 3) of every cell's direction pair (phi_half = 0)."""
-    theta_h, theta_d, phi_d = grid_angles(bin_position)
-    th = theta_h[:, None, None]
-    td = theta_d[None, :, None]
-    pd = phi_d[None, None, :]
-    sin_td = np.sin(td)
-    dx = np.broadcast_to(sin_td * np.cos(pd), MERL_SHAPE)
-    dy = np.broadcast_to(sin_td * np.sin(pd), MERL_SHAPE)
-    dz = np.broadcast_to(np.cos(td), MERL_SHAPE)
-    cos_h = np.broadcast_to(np.cos(th), MERL_SHAPE)
-    sin_h = np.broadcast_to(np.sin(th), MERL_SHAPE)
+def directions_from_half_diff(
+    theta_h: np.ndarray, theta_d: np.ndarray, phi_d: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """wi, wo (..., 3) of half/difference angles (broadcast together), with phi_half = 0.
+
+    The difference vector d (and its mirror about the half vector) rotated by theta_h about
+    +y: the inverse of `half_diff_angles`.
+    """
+    theta_h, theta_d, phi_d = np.broadcast_arrays(
+        *(np.asarray(a, dtype=np.float64) for a in (theta_h, theta_d, phi_d))
+    )
+    sin_td = np.sin(theta_d)
+    dx = sin_td * np.cos(phi_d)
+    dy = sin_td * np.sin(phi_d)
+    dz = np.cos(theta_d)
+    cos_h, sin_h = np.cos(theta_h), np.sin(theta_h)
     wi = _rotate_y(np.stack([dx, dy, dz], axis=-1), cos_h, sin_h)
     wo = _rotate_y(np.stack([-dx, -dy, dz], axis=-1), cos_h, sin_h)
     return wi, wo
+
+
+def grid_directions(bin_position: str = "centre") -> tuple[np.ndarray, np.ndarray]:
+    """wi, wo (90, 90, 180, 3) of every cell's direction pair (phi_half = 0)."""
+    theta_h, theta_d, phi_d = grid_angles(bin_position)
+    return directions_from_half_diff(
+        theta_h[:, None, None], theta_d[None, :, None], phi_d[None, None, :]
+    )
 
 
 def half_diff_angles(
