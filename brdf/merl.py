@@ -227,6 +227,21 @@ def representable(values: np.ndarray) -> np.ndarray:
     return np.moveaxis(out, 0, -1)
 
 
+def representable_ceiling(limit: float) -> np.ndarray:
+    """(3,) per channel: the largest f_r <= `limit` that a MERL file stores exactly."""
+    caps = []
+    for channel in range(3):
+        x = float(limit)
+        while True:
+            probe = np.full(3, x)
+            value = representable(probe[None])[0, channel]
+            if value <= limit:
+                caps.append(value)
+                break
+            x = float(np.nextafter(x, -np.inf))
+    return np.array(caps)
+
+
 def write_merl(table: MERLTable, path: str | os.PathLike, *, force: bool = False) -> None:
     """Write `table` as a MERL `.binary` file plus its metadata sidecar, atomically.
 

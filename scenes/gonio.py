@@ -29,6 +29,7 @@ from brdf.merl import (
     MERLTable,
     grid_directions,
     representable,
+    representable_ceiling,
 )
 from brdf.samples import HEMISPHERE_PAIR_MEASURE, Samples
 
@@ -207,7 +208,10 @@ def measure_merl(
         name, spec, bin_position=bin_position, noise=noise, missing_fraction=missing_fraction,
         clamp=clamp, seed=seed,
     )  # fmt: skip
-    return MERLTable(representable(values.reshape(*MERL_SHAPE, 3)), metadata)
+    values = representable(values.reshape(*MERL_SHAPE, 3))
+    if clamp is not None:  # rounding to storable values must not exceed the clamp
+        values = np.minimum(values, representable_ceiling(clamp))
+    return MERLTable(values, metadata)
 
 
 def _hemisphere(u_cos: np.ndarray, u_phi: np.ndarray) -> np.ndarray:
