@@ -6,6 +6,9 @@ Mitsuba is loaded only when a function here first needs it (`load_mitsuba`).
 from ._mitsuba import VARIANT, load_mitsuba
 from .catalog import CATALOG, Material, get_material
 from .gonio import eval_bsdf, measure_merl, measure_samples
+from .plugins import model_bsdf_dict, register_plugins, table_bsdf_dict
+from .render import Reference, compare, read_exr, render, write_exr
+from .scene_defs import SCENES, SceneSpec
 from .sources import load_reflectance, load_table, synthesize
 
 __all__ = [
@@ -20,4 +23,14 @@ __all__ = [
     "synthesize",
     "VARIANT",
     "load_mitsuba",
+    "Reference",
+    "SCENES",
+    "SceneSpec",
+    "compare",
+    "model_bsdf_dict",
+    "read_exr",
+    "register_plugins",
+    "render",
+    "table_bsdf_dict",
+    "write_exr",
 ]
