@@ -207,16 +207,20 @@ def _to_stored(values: np.ndarray) -> np.ndarray:
     missing = np.isnan(target)
     target = np.where(missing, 0.0, target)
     stored = target / scales
-    best = stored.copy()
-    found = stored * scales == target
-    for direction in (np.inf, -np.inf):
-        candidate = stored
-        for _ in range(2):
-            candidate = np.nextafter(candidate, direction)
-            hit = ~found & (candidate * scales == target)
+    scale_of = np.broadcast_to(scales, target.shape)
+    miss = np.nonzero(stored * scales != target)  # only these need a search
+    want, scale, first = target[miss], scale_of[miss], stored[miss]
+    best = first.copy()
+    found = np.zeros(first.shape, dtype=bool)
+    up, down = first, first
+    for _ in range(2):  # nearest first: +1, -1, +2, -2 ulps
+        up, down = np.nextafter(up, np.inf), np.nextafter(down, -np.inf)
+        for candidate in (up, down):
+            hit = ~found & (candidate * scale == want)
             best = np.where(hit, candidate, best)
             found |= hit
-    return np.where(missing, MISSING_STORED, best)
+    stored[miss] = best
+    return np.where(missing, MISSING_STORED, stored)
 
 
 def representable(values: np.ndarray) -> np.ndarray:
