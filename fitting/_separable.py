@@ -1,0 +1,121 @@
+"""Each registry model written as  f_r = kd / pi + ks * lobe(shape; geometry).
+
+kd and ks (RGB) enter linearly; the lobe depends on the shape parameters (exponent, or
+roughness and f0) and on geometric terms that depend only on the directions. Those terms
+are computed once per data set (`features`), so evaluating a lobe during a fit costs a few
+flops per sample. The formulas mirror the model modules exactly (tests compare them with
+`model.eval`); they are valid for directions strictly above the horizon, which is all a
+fit ever sees.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import jax.numpy as jnp
+import numpy as np
+
+from brdf._geometry import COS_FLOOR
+
+Features = Mapping[str, np.ndarray]
+
+
+@dataclass(frozen=True)
+class SeparableForm:
+    """A model split into linear albedos and a nonlinear lobe.
+
+    `features(wi, wo)` (numpy float64, directions above the horizon) returns the geometric
+    terms; `lobe(shape, features)` returns the lobe (N,) that multiplies ks, for a mapping
+    of the shape parameters. Lambert has no lobe (`shape_names` empty, `lobe` None).
+    """
+
+    model_name: str
+    shape_names: tuple[str, ...]
+    features: Callable[[np.ndarray, np.ndarray], dict[str, np.ndarray]]
+    lobe: Callable[[Mapping[str, jnp.ndarray], Features], jnp.ndarray] | None
+
+
+def _safe_log_positive(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    positive = x > 0
+    return np.log(np.where(positive, x, 1.0)), positive
+
+
+def _power_lobe(log_x: jnp.ndarray, positive: jnp.ndarray, n: jnp.ndarray) -> jnp.ndarray:
+    return jnp.where(positive, jnp.exp(n * log_x), 0.0)
+
+
+def _no_features(wi: np.ndarray, wo: np.ndarray) -> dict[str, np.ndarray]:
+    return {}
+
+
+def _phong_features(wi: np.ndarray, wo: np.ndarray) -> dict[str, np.ndarray]:
+    r_dot_wo = -wi[:, 0] * wo[:, 0] - wi[:, 1] * wo[:, 1] + wi[:, 2] * wo[:, 2]
+    log_x, positive = _safe_log_positive(r_dot_wo)
+    return {"log_x": log_x, "positive": positive}
+
+
+def _phong_lobe(shape: Mapping[str, jnp.ndarray], f: Features) -> jnp.ndarray:
+    n = shape["exponent"]
+    return (n + 2.0) / (2.0 * jnp.pi) * _power_lobe(f["log_x"], f["positive"], n)
+
+
+def _half_vectors(wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
+    h = wi + wo
+    norm = np.linalg.norm(h, axis=-1, keepdims=True)
+    return np.where(norm > 0, h / np.where(norm > 0, norm, 1.0), np.array([0.0, 0.0, 1.0]))
+
+
+def _blinn_features(wi: np.ndarray, wo: np.ndarray) -> dict[str, np.ndarray]:
+    log_x, positive = _safe_log_positive(_half_vectors(wi, wo)[:, 2])
+    return {"log_x": log_x, "positive": positive}
+
+
+def _blinn_lobe(shape: Mapping[str, jnp.ndarray], f: Features) -> jnp.ndarray:
+    n = shape["exponent"]
+    return (n + 8.0) / (8.0 * jnp.pi) * _power_lobe(f["log_x"], f["positive"], n)
+
+
+def _torrance_features(wi: np.ndarray, wo: np.ndarray) -> dict[str, np.ndarray]:
+    h = _half_vectors(wi, wo)
+    cos_h = h[:, 2]
+    cos_i = np.maximum(wi[:, 2], COS_FLOOR)
+    cos_o = np.maximum(wo[:, 2], COS_FLOOR)
+    wo_h = np.maximum(np.sum(wo * h, axis=-1), COS_FLOOR)
+    c = np.maximum(cos_h, 0.0)
+    g = np.minimum(1.0, np.minimum(2.0 * c * cos_o / wo_h, 2.0 * c * cos_i / wo_h))
+    cf = np.maximum(cos_h, COS_FLOOR)
+    c2 = cf * cf
+    # log of everything in D G / (4 cos_i cos_o) that does not depend on the roughness
+    log_geometry = (
+        np.log(np.maximum(g, 1e-300)) - np.log(4.0 * cos_i * cos_o) - np.log(np.pi) - 4 * np.log(cf)
+    )
+    return {
+        "tan2": (1.0 - c2) / c2,
+        "log_geometry": np.where((cos_h > 0) & (g > 0), log_geometry, -np.inf),
+        "schlick": np.clip(1.0 - wo_h, 0.0, 1.0) ** 5,
+    }
+
+
+def _torrance_lobe(shape: Mapping[str, jnp.ndarray], f: Features) -> jnp.ndarray:
+    m = shape["roughness"]
+    f0 = shape["f0"]
+    finite = jnp.isfinite(f["log_geometry"])
+    log_geometry = jnp.where(finite, f["log_geometry"], 0.0)
+    log_d = log_geometry - f["tan2"] / (m * m) - 2.0 * jnp.log(m)
+    fresnel = f0 + (1.0 - f0) * f["schlick"]
+    return jnp.where(finite, jnp.exp(log_d), 0.0) * fresnel
+
+
+SEPARABLE_FORMS: Mapping[str, SeparableForm] = MappingProxyType(
+    {
+        "lambert": SeparableForm("lambert", (), _no_features, None),
+        "phong": SeparableForm("phong", ("exponent",), _phong_features, _phong_lobe),
+        "blinn-phong": SeparableForm("blinn-phong", ("exponent",), _blinn_features, _blinn_lobe),
+        "torrance-sparrow": SeparableForm(
+            "torrance-sparrow", ("roughness", "f0"), _torrance_features, _torrance_lobe
+        ),
+    }
+)
+"""Separable forms of the registry models, by model name."""

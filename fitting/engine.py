@@ -1,0 +1,671 @@
+"""The fitting engine: one entry point, `fit`, returning an immutable `FitResult`.
+
+How a fit runs
+--------------
+1. Samples are masked once: missing values, directions at or below the horizon, samples
+   with theta_i or theta_o beyond the grazing cut-off and samples of zero weight never
+   enter. The geometric terms of the model's lobe are computed once (`_separable`), and
+   the arrays are padded with zero-weight rows to a bucketed length so that tables of
+   similar size share one compiled solver.
+2. Variable projection (default for the linear "ngan" metric): kd and ks enter linearly,
+   so for given shape parameters (exponent, or roughness and f0) they are the exact
+   non-negative least-squares solution of a 2-column problem per channel, computed in
+   closed form. The optimistix solver only searches the shape (1 or 2 unknowns); the
+   result is the joint optimum of all parameters. Lambert needs no search at all.
+   With ``projection=False``, or for the nonlinear "log" / "cbrt" metrics, every parameter
+   is searched jointly through smooth transforms (`transforms`); for those metrics the
+   search starts from the variable-projection "ngan" solution.
+3. The whole solve is one jitted function, compiled ahead of time per (model, metric,
+   solver, shapes, precision); the compile time is reported apart from the run time and
+   cached in-process (and on disk with `enable_compilation_cache`).
+4. Starts: the deterministic data-driven start (`init`), plus `restarts` seeded random
+   starts; the best loss is kept and `restarts_agreed` counts the starts that reached it.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.flatten_util
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from brdf import BRDFModel, get_model
+from brdf.errors import FitError, InvalidParameterError
+
+from ._separable import SEPARABLE_FORMS, SeparableForm
+from .init import initial_params
+from .metrics import (
+    DEFAULT_GRAZING_CUTOFF_DEG,
+    check_metric,
+    error_measures,
+    is_linear,
+    metric_residual,
+)
+from .solvers import DEFAULT_SOLVER, SolverConfig, check_solver
+from .transforms import Transform, model_transforms
+
+PRECISIONS = ("float64", "float32")
+STATUSES = ("converged", "max_steps", "failed")
+DEFAULT_MAX_STEPS = 256
+DEFAULT_RESTARTS = 2
+AGREEMENT_RTOL = 1e-4
+"""Starts whose final loss is within this relative distance of the best one 'agree'."""
+
+_DEFAULT_TOLERANCES = {"float64": (1e-8, 1e-12), "float32": (1e-5, 1e-9)}
+_PAD_BUCKETS = 16  # pad the sample count to a multiple of 2**(floor(log2 N)) / 16
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """One fitted (material, model) pair. Parameters are physical; RGB ones as (r, g, b).
+
+    `loss` is the metric's value at the optimum (see `fitting.metrics`); `rmse` and
+    `relative_error` measure f_r cos(theta_i) over the fitted samples. `time_s` is the
+    wall time of the fit without compilation, `compile_s` the compile time this call paid
+    (0 when the solver was already compiled). `status` is "converged", "max_steps" or
+    "failed", with the reason in `message`. `restarts` is the number of starts run (the
+    data-driven one plus the seeded ones), `restarts_agreed` how many reached the best loss
+    within a relative 1e-4.
+    """
+
+    material: str
+    model: str
+    params: Mapping[str, float | tuple[float, float, float]]
+    metric: str
+    loss: float
+    rmse: float
+    relative_error: float
+    iterations: int
+    time_s: float
+    compile_s: float
+    status: str
+    message: str
+    restarts: int
+    restarts_agreed: int
+    standard_errors: Mapping[str, float | tuple[float, float, float]] | None = None
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "converged"
+
+    def to_record(self) -> dict:
+        """The params.json record: plain JSON types, non-finite numbers as None."""
+        record = {
+            "material": self.material,
+            "model": self.model,
+            "params": {k: _json_value(v) for k, v in self.params.items()},
+            "metric": self.metric,
+            "loss": _json_number(self.loss),
+            "rmse": _json_number(self.rmse),
+            "relative_error": _json_number(self.relative_error),
+            "iterations": int(self.iterations),
+            "time_s": _json_number(self.time_s),
+            "compile_s": _json_number(self.compile_s),
+            "status": self.status,
+            "message": self.message,
+            "restarts": int(self.restarts),
+            "restarts_agreed": int(self.restarts_agreed),
+            "standard_errors": None
+            if self.standard_errors is None
+            else {k: _json_value(v) for k, v in self.standard_errors.items()},
+        }
+        for key, value in self.extra.items():
+            record.setdefault(key, value)
+        return record
+
+
+def _json_number(x: float) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _json_value(v: float | tuple) -> float | list | None:
+    if isinstance(v, tuple | list | np.ndarray):
+        return [_json_number(x) for x in v]
+    return _json_number(v)
+
+
+# ----------------------------------------------------------------------------- caching
+
+
+def default_cache_dir() -> Path:
+    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+    return base / "brdf-fit" / "jax"
+
+
+def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path:
+    """Turn on JAX's persistent compilation cache (process-wide), so that later processes
+    fitting the same shapes skip XLA compilation. Returns the cache directory.
+
+    Called by the CLI; library users opt in by calling it once.
+    """
+    directory = Path(path) if path is not None else default_cache_dir()
+    directory.mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(directory))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return directory
+
+
+# ----------------------------------------------------------------------------- data
+
+
+@dataclass(frozen=True)
+class _Problem:
+    """Static description of one solve; hashable (it keys the compiled-solver cache)."""
+
+    model: BRDFModel
+    metric: str
+    solver: SolverConfig
+    max_steps: int
+    projection: bool
+
+    @property
+    def form(self) -> SeparableForm | None:
+        return SEPARABLE_FORMS.get(self.model.name)
+
+    @property
+    def search_names(self) -> tuple[str, ...]:
+        """Names of the parameters the nonlinear solver searches."""
+        if self.projection:
+            return self.form.shape_names
+        return self.model.parameter_names
+
+
+def _load(data, *, bin_position: str, stride: int, seed: int) -> tuple[str | None, Any]:
+    """(name or None, samples) from Samples, a MERLTable, a catalog name or a path."""
+    if all(hasattr(data, a) for a in ("wi", "wo", "values", "weights")):
+        return None, data
+    if hasattr(data, "to_samples"):
+        return None, data.to_samples(bin_position=bin_position, stride=stride)
+    if isinstance(data, str | os.PathLike):
+        from scenes.sources import load_reflectance
+
+        return load_reflectance(data, bin_position=bin_position, stride=stride, seed=seed)
+    raise InvalidParameterError(
+        f"data must be Samples, a MERLTable, a catalog name or a path, got {type(data).__name__}"
+    )
+
+
+def _fitted_mask(samples, extra_weights, cutoff_deg: float) -> np.ndarray:
+    wi = np.asarray(samples.wi, dtype=np.float64)
+    wo = np.asarray(samples.wo, dtype=np.float64)
+    values = np.asarray(samples.values, dtype=np.float64)
+    weights = np.asarray(samples.weights, dtype=np.float64)
+    cos_cut = math.cos(math.radians(cutoff_deg))
+    mask = np.all(np.isfinite(values), axis=1) & (wi[:, 2] > 0) & (wo[:, 2] > 0)
+    mask &= (wi[:, 2] >= cos_cut) & (wo[:, 2] >= cos_cut)
+    mask &= np.isfinite(weights) & (weights > 0)
+    if extra_weights is not None:
+        mask &= extra_weights > 0
+    return mask
+
+
+def _padded_length(n: int) -> int:
+    step = max(1, 2 ** max(0, int(math.floor(math.log2(max(n, 1)))) - int(math.log2(_PAD_BUCKETS))))
+    return int(math.ceil(n / step) * step)
+
+
+def _prepare(problem: _Problem, wi, wo, values, weight, dtype) -> dict[str, np.ndarray]:
+    """Padded numpy arrays the compiled solver reads (padding rows carry zero weight)."""
+    n = len(values)
+    n_pad = _padded_length(n)
+    extra = n_pad - n
+
+    def pad(a: np.ndarray, fill) -> np.ndarray:
+        if extra == 0:
+            return a
+        return np.concatenate([a, np.full((extra,) + a.shape[1:], fill, dtype=a.dtype)])
+
+    total = float(weight.sum())
+    cos_i = wi[:, 2]
+    arrays: dict[str, Any] = {
+        "values": np.ascontiguousarray(pad(values, 0.0).T),
+        "cos_i": pad(cos_i, 1.0),
+        "weight": pad(weight / total, 0.0),
+        "root_w": pad(np.sqrt(weight / (3.0 * total)), 0.0),
+    }
+    form = problem.form
+    if form is not None:
+        features = form.features(wi, wo)
+        arrays["features"] = {
+            k: pad(v, 0.0 if v.dtype != bool else False) for k, v in features.items()
+        }
+        if "log_geometry" in arrays["features"]:
+            arrays["features"]["log_geometry"][n:] = -np.inf
+    else:
+        arrays["wi"] = pad(wi, 0.0)
+        arrays["wo"] = pad(wo, 0.0)
+        arrays["wi"][n:, 2] = 1.0
+        arrays["wo"][n:, 2] = 1.0
+    return jax.tree_util.tree_map(lambda a: a.astype(dtype) if a.dtype.kind == "f" else a, arrays)
+
+
+# ----------------------------------------------------------------------------- the solve
+
+
+def _safe_div(a, b):
+    ok = b > 0
+    return jnp.where(ok, a / jnp.where(ok, b, 1.0), 0.0)
+
+
+def _nnls2(g11, g12, g22, h1, h2):
+    """argmin over c1, c2 >= 0 of c^T G c - 2 c^T h, per channel (h1, h2 of shape (3,))."""
+    det = g11 * g22 - g12 * g12
+    well = det > 1e-12 * g11 * g22
+    c1u = _safe_div(g22 * h1 - g12 * h2, jnp.where(well, det, 0.0))
+    c2u = _safe_div(g11 * h2 - g12 * h1, jnp.where(well, det, 0.0))
+    only1 = _safe_div(jnp.maximum(h1, 0.0), g11)
+    only2 = _safe_div(jnp.maximum(h2, 0.0), g22)
+    # Objective (up to a constant) of the two one-column candidates; the unconstrained
+    # solution is the optimum of the convex problem whenever it is feasible.
+    obj1 = only1 * only1 * g11 - 2.0 * only1 * h1
+    obj2 = only2 * only2 * g22 - 2.0 * only2 * h2
+    inside = well & (c1u >= 0) & (c2u >= 0)
+    use1 = obj1 <= obj2
+    c1 = jnp.where(inside, c1u, jnp.where(use1, only1, 0.0))
+    c2 = jnp.where(inside, c2u, jnp.where(use1, 0.0, only2))
+    return c1, c2
+
+
+def _albedos(problem: _Problem, shape: Mapping, data: Mapping):
+    """Closed-form kd, ks (3,) for given shape parameters, and the lobe (N,)."""
+    a = data["root_w"] * data["cos_i"]
+    ya = a * data["values"]
+    b1 = a / jnp.pi
+    g11 = jnp.sum(b1 * b1)
+    h1 = jnp.sum(b1 * ya, axis=-1)
+    if problem.form.lobe is None:
+        return _safe_div(jnp.maximum(h1, 0.0), g11), jnp.zeros(3, a.dtype), None
+    lobe = problem.form.lobe(shape, data["features"])
+    b2 = a * lobe
+    kd, ks = _nnls2(g11, jnp.sum(b1 * b2), jnp.sum(b2 * b2), h1, jnp.sum(b2 * ya, axis=-1))
+    return kd, ks, lobe
+
+
+def _model_values(problem: _Problem, params: Mapping, data: Mapping, lobe=None) -> jnp.ndarray:
+    """Fitted f_r, channel-major (3, N)."""
+    form = problem.form
+    if form is None:
+        return problem.model.eval(params, data["wi"], data["wo"]).T
+    value = jnp.broadcast_to((params["kd"] / jnp.pi)[:, None], data["values"].shape)
+    if form.lobe is not None:
+        if lobe is None:
+            lobe = form.lobe(params, data["features"])
+        value = value + params["ks"][:, None] * lobe
+    return value
+
+
+def _physical(transforms: Mapping[str, Transform], u: Mapping) -> dict:
+    return {k: transforms[k].to_physical(v) for k, v in u.items()}
+
+
+def _residual_fn(problem: _Problem):
+    transforms = model_transforms(problem.model)
+
+    if problem.projection:
+
+        def residual(u, data):
+            shape = _physical(transforms, u)
+            kd, ks, lobe = _albedos(problem, shape, data)
+            fitted = _model_values(problem, {**shape, "kd": kd, "ks": ks}, data, lobe)
+            return metric_residual("ngan", data["values"], fitted, data["cos_i"], data["root_w"])
+
+    else:
+
+        def residual(u, data):
+            params = _physical(transforms, u)
+            fitted = _model_values(problem, params, data)
+            return metric_residual(
+                problem.metric, data["values"], fitted, data["cos_i"], data["root_w"]
+            )
+
+    return residual, transforms
+
+
+def _solve(u0: dict, data: dict, problem: _Problem) -> dict:
+    residual, transforms = _residual_fn(problem)
+    if u0:
+        solver = problem.solver.build()
+        if problem.solver.least_squares:
+            sol = optx.least_squares(
+                residual, solver, u0, args=data, max_steps=problem.max_steps, throw=False
+            )
+        else:
+            sol = optx.minimise(
+                lambda u, d: 0.5 * jnp.sum(residual(u, d) ** 2),
+                solver,
+                u0,
+                args=data,
+                max_steps=problem.max_steps,
+                throw=False,
+            )
+        u = sol.value
+        steps = sol.stats["num_steps"]
+        code = sol.result._value
+    else:
+        u, steps, code = u0, jnp.asarray(0), jnp.asarray(0)
+    params = _physical(transforms, u)
+    if problem.projection:
+        kd, ks, lobe = _albedos(problem, params, data)
+        params = {**params, "kd": kd}
+        if "ks" in problem.model.parameter_names:
+            params["ks"] = ks
+    fitted = _model_values(problem, params, data)
+    r = metric_residual(problem.metric, data["values"], fitted, data["cos_i"], data["root_w"])
+    rmse, rel = error_measures(data["values"], fitted, data["cos_i"], data["weight"])
+    return {
+        "u": u,
+        "params": params,
+        "loss": jnp.sum(r * r),
+        "rmse": rmse,
+        "relative_error": rel,
+        "steps": steps,
+        "code": code,
+    }
+
+
+def _standard_errors(params: dict, data: dict, problem: _Problem) -> dict:
+    """Gauss-Newton standard errors: cov = s^2 (J^T J)^+ with J the Jacobian of the metric
+    residual with respect to the physical parameters (equal to the delta method through
+    the transforms), s^2 = sum r^2 / (m - p), m counting the fitted residual entries."""
+    names = problem.model.parameter_names
+    flat, unravel = jax.flatten_util.ravel_pytree({k: params[k] for k in names})
+
+    def residual(p):
+        fitted = _model_values(problem, unravel(p), data)
+        r = metric_residual(problem.metric, data["values"], fitted, data["cos_i"], data["root_w"])
+        return r.reshape(-1)
+
+    r = residual(flat)
+    jac = jax.jacfwd(residual)(flat)
+    m = 3 * jnp.sum(data["weight"] > 0)
+    dof = jnp.maximum(m - flat.size, 1)
+    s2 = jnp.sum(r * r) / dof
+    cov = jnp.linalg.pinv(jac.T @ jac) * s2
+    return unravel(jnp.sqrt(jnp.maximum(jnp.diag(cov), 0.0)))
+
+
+_solve_jit = jax.jit(_solve, static_argnames=("problem",))
+_se_jit = jax.jit(_standard_errors, static_argnames=("problem",))
+
+
+def _signature(tree) -> tuple:
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    return treedef, tuple((leaf.shape, str(leaf.dtype)) for leaf in leaves)
+
+
+@functools.lru_cache(maxsize=64)
+def _compiled(kind: str, problem: _Problem, sig_a: tuple, sig_b: tuple, x64: bool):
+    """Ahead-of-time compiled solver for these shapes (memoised); returns (fn, compile_s)."""
+
+    def structs(sig):
+        treedef, leaves = sig
+        return jax.tree_util.tree_unflatten(
+            treedef, [jax.ShapeDtypeStruct(s, jnp.dtype(d)) for s, d in leaves]
+        )
+
+    fn = _solve_jit if kind == "solve" else _se_jit
+    t0 = time.perf_counter()
+    with jax.enable_x64(x64):
+        compiled = fn.lower(structs(sig_a), structs(sig_b), problem=problem).compile()
+    return compiled, time.perf_counter() - t0
+
+
+def _run(kind: str, problem: _Problem, a, b, x64: bool):
+    key = (_signature(a), _signature(b))
+    before = _compiled.cache_info().hits
+    compiled, compile_s = _compiled(kind, problem, *key, x64)
+    paid = compile_s if _compiled.cache_info().hits == before else 0.0
+    with jax.enable_x64(x64):
+        out = compiled(a, b)
+    return jax.device_get(out), paid
+
+
+# ----------------------------------------------------------------------------- starts
+
+
+def _random_start(
+    model: BRDFModel, names: tuple[str, ...], base: Mapping, rng: np.random.Generator
+) -> dict[str, np.ndarray]:
+    """A seeded start: shape parameters drawn over their plausible ranges, albedos scaled."""
+    start = {}
+    for name in names:
+        p = model.parameter(name)
+        if name == "exponent":
+            start[name] = np.asarray(10 ** rng.uniform(0.0, 5.0))
+        elif name == "roughness":
+            start[name] = np.asarray(10 ** rng.uniform(-2.3, 0.0))
+        elif name == "f0":
+            start[name] = np.asarray(rng.uniform(0.02, 0.98))
+        elif p.colour:
+            start[name] = np.asarray(base[name]) * np.exp(rng.normal(0.0, 0.5, size=3))
+        else:
+            start[name] = np.asarray(base[name]) * np.exp(rng.normal(0.0, 0.5))
+    return start
+
+
+def _status(code: int, params: Mapping, loss: float, model: BRDFModel, max_steps: int):
+    finite = math.isfinite(loss) and all(np.all(np.isfinite(v)) for v in params.values())
+    if not finite:
+        return "failed", "non-finite parameters or loss"
+    if code == int(optx.RESULTS.successful._value):
+        status, message = "converged", "converged"
+    elif code in (
+        int(optx.RESULTS.max_steps_reached._value),
+        int(optx.RESULTS.nonlinear_max_steps_reached._value),
+    ):
+        status, message = "max_steps", f"stopped at max_steps={max_steps} before converging"
+    else:
+        text = optx.RESULTS._index_to_message[code] or "solver failure"
+        return "failed", text.strip().splitlines()[0]
+    notes = []
+    for p in model.parameters:
+        v = np.asarray(params[p.name])
+        if not p.colour and not math.isinf(p.upper) and v >= p.upper * (1 - 1e-3):
+            notes.append(f"{p.name} at its upper limit {p.upper:g} (the data do not resolve it)")
+        if p.name in ("roughness",) and v <= 1e-3:
+            notes.append(f"{p.name}={float(v):.3g} at the narrow end (the data do not resolve it)")
+    if notes:
+        message += "; " + "; ".join(notes)
+    return status, message
+
+
+# ----------------------------------------------------------------------------- public
+
+
+def fit(
+    model: str | BRDFModel,
+    data,
+    *,
+    metric: str = "ngan",
+    solver: str = DEFAULT_SOLVER,
+    weights: np.ndarray | None = None,
+    grazing_cutoff_deg: float = DEFAULT_GRAZING_CUTOFF_DEG,
+    max_steps: int = DEFAULT_MAX_STEPS,
+    restarts: int = DEFAULT_RESTARTS,
+    seed: int = 0,
+    precision: str = "float64",
+    standard_errors: bool = False,
+    projection: bool = True,
+    rtol: float | None = None,
+    atol: float | None = None,
+    material: str | None = None,
+    bin_position: str = "centre",
+    stride: int = 1,
+) -> FitResult:
+    """Fit `model` to reflectance `data` by weighted nonlinear least squares.
+
+    model: a registry name or a `BRDFModel`. data: `Samples`, a `MERLTable` (converted with
+    `bin_position` and `stride`), a catalog material name or a .binary / .npz path.
+    metric: "ngan" | "log" | "cbrt" (see `fitting.metrics`). solver: "levenberg-marquardt" |
+    "gauss-newton" | "dogleg" | "bfgs". weights: optional extra per-sample weights (N,) >= 0,
+    multiplied into the metric's weights (e.g. how often a scene uses each direction pair).
+    grazing_cutoff_deg: samples with theta_i or theta_o above it are excluded (90 keeps all).
+    restarts: seeded random starts in addition to the data-driven one (best kept).
+    precision: "float64" or "float32" for the solve. projection: solve kd, ks in closed form
+    (variable projection) where the model and metric allow it. rtol / atol: solver
+    tolerances (defaults depend on the precision).
+    """
+    t_start = time.perf_counter()
+    model = get_model(model)
+    check_metric(metric)
+    check_solver(solver)
+    if precision not in PRECISIONS:
+        raise InvalidParameterError(
+            f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}"
+        )
+    if not 0.0 < grazing_cutoff_deg <= 90.0:
+        raise InvalidParameterError(
+            f"grazing_cutoff_deg must be in (0, 90], got {grazing_cutoff_deg}"
+        )
+    if int(max_steps) < 1 or int(restarts) < 0:
+        raise InvalidParameterError(
+            f"max_steps must be >= 1 and restarts >= 0, got {max_steps} and {restarts}"
+        )
+    default_rtol, default_atol = _DEFAULT_TOLERANCES[precision]
+    solver_config = SolverConfig(
+        solver, default_rtol if rtol is None else rtol, default_atol if atol is None else atol
+    )
+
+    name, samples = _load(data, bin_position=bin_position, stride=stride, seed=seed)
+    metadata = dict(getattr(samples, "metadata", {}) or {})
+    material = material or name or str(metadata.get("material", "unnamed"))
+    n_total = len(samples.values)
+    extra_weights = None
+    if weights is not None:
+        extra_weights = np.asarray(weights, dtype=np.float64)
+        if extra_weights.shape != (n_total,) or not np.all(np.isfinite(extra_weights)):
+            raise InvalidParameterError(
+                f"weights must be {n_total} finite numbers (one per sample), got shape "
+                f"{extra_weights.shape}"
+            )
+        if np.any(extra_weights < 0):
+            raise InvalidParameterError("weights must be >= 0")
+    mask = _fitted_mask(samples, extra_weights, grazing_cutoff_deg)
+    n_fit = int(mask.sum())
+    if n_fit == 0:
+        raise FitError(
+            f"{material}: no samples left to fit after masking ({n_total} samples; missing "
+            f"values, below-horizon directions and theta beyond {grazing_cutoff_deg:g} deg removed)"
+        )
+    wi = np.asarray(samples.wi, dtype=np.float64)[mask]
+    wo = np.asarray(samples.wo, dtype=np.float64)[mask]
+    values = np.asarray(samples.values, dtype=np.float64)[mask]
+    weight = np.asarray(samples.weights, dtype=np.float64)[mask]
+    if extra_weights is not None:
+        weight = weight * extra_weights[mask]
+
+    separable = model.name in SEPARABLE_FORMS and model == get_model(model.name)
+    use_projection = bool(projection and separable)
+    x64 = precision == "float64"
+    dtype = np.float64 if x64 else np.float32
+    first = _Problem(
+        model, "ngan" if use_projection else metric, solver_config, int(max_steps), use_projection
+    )
+    stages = [first]
+    if use_projection and not is_linear(metric):
+        stages.append(_Problem(model, metric, solver_config, int(max_steps), False))
+
+    arrays = _prepare(first, wi, wo, values, weight, dtype)
+    if len(stages) > 1 and stages[1].form is None:
+        arrays = _prepare(stages[1], wi, wo, values, weight, dtype)
+    base = initial_params(model, wi, wo, values, weight)
+    transforms = model_transforms(model)
+    rng = np.random.default_rng(seed)
+    starts = [base] + [
+        _random_start(model, model.parameter_names, base, rng) for _ in range(int(restarts))
+    ]
+    if not first.search_names:  # closed form (Lambert under projection): one start suffices
+        starts = starts[:1]
+
+    compile_s = 0.0
+    runs = []
+    for start in starts:
+        iterations = 0
+        params = {k: np.asarray(v, dtype=np.float64) for k, v in start.items()}
+        out = None
+        for problem in stages:
+            u0 = {
+                k: transforms[k].to_unconstrained(params[k]).astype(dtype)
+                for k in problem.search_names
+            }
+            out, paid = _run("solve", problem, u0, arrays, x64)
+            compile_s += paid
+            iterations += int(out["steps"])
+            params = {k: np.asarray(v, dtype=np.float64) for k, v in out["params"].items()}
+            if int(out["code"]) != int(optx.RESULTS.successful._value):
+                break
+        runs.append((float(out["loss"]), iterations, params, out))
+
+    finite_runs = [r for r in runs if math.isfinite(r[0])]
+    best = min(finite_runs, key=lambda r: r[0]) if finite_runs else runs[0]
+    loss, iterations, params, out = best
+    agreed = sum(1 for r in finite_runs if abs(r[0] - loss) <= AGREEMENT_RTOL * abs(loss) + 1e-300)
+    status, message = _status(int(out["code"]), params, loss, model, int(max_steps))
+    if len(stages) > 1 and status == "converged":
+        message += f" (started from the variable-projection ngan fit, then {metric})"
+
+    errors = None
+    if standard_errors and status != "failed":
+        se_problem = (
+            stages[-1]
+            if not stages[-1].projection
+            else _Problem(model, metric, solver_config, int(max_steps), False)
+        )
+        se_arrays = (
+            arrays
+            if se_problem.form is not None or "wi" in arrays
+            else _prepare(se_problem, wi, wo, values, weight, dtype)
+        )
+        p_in = {k: np.asarray(params[k], dtype=dtype) for k in model.parameter_names}
+        se, paid = _run("se", se_problem, p_in, se_arrays, x64)
+        compile_s += paid
+        errors = {k: _public_value(model, k, se[k]) for k in model.parameter_names}
+
+    elapsed = time.perf_counter() - t_start
+    return FitResult(
+        material=material,
+        model=model.name,
+        params={k: _public_value(model, k, params[k]) for k in model.parameter_names},
+        metric=metric,
+        loss=loss,
+        rmse=float(out["rmse"]),
+        relative_error=float(out["relative_error"]),
+        iterations=iterations,
+        time_s=elapsed - compile_s,
+        compile_s=compile_s,
+        status=status,
+        message=message,
+        restarts=len(runs),
+        restarts_agreed=agreed,
+        standard_errors=errors,
+        extra={
+            "bin_position": metadata.get("bin_position", bin_position),
+            "solver": solver,
+            "n_samples": n_fit,
+            "grazing_cutoff_deg": float(grazing_cutoff_deg),
+            "precision": precision,
+            "projection": use_projection,
+            "seed": int(seed),
+            "scene": metadata.get("scene"),
+        },
+    )
+
+
+def _public_value(model: BRDFModel, name: str, value) -> float | tuple[float, float, float]:
+    v = np.asarray(value, dtype=np.float64)
+    if model.parameter(name).colour:
+        return tuple(float(x) for x in np.broadcast_to(v, (3,)))
+    return float(v)

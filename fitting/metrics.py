@@ -1,0 +1,73 @@
+"""Fitting metrics and the error measures reported with every fit.
+
+All metrics act on per-sample quantities of the fitted samples only (missing samples and
+samples beyond the grazing cut-off never enter). With y the measured and f the fitted f_r
+(1/sr, per RGB channel), c = cos(theta_i), and w the sample weight (the sample's
+direction-pair measure, times the user's extra weights), each metric is a residual vector r
+whose loss is   loss = sum_{samples, channels} r^2 / (3 * sum w)   (a weighted mean square):
+
+- "ngan"  (Ngan, Durand, Matusik 2005): r = sqrt(w) * (y - f) * c
+- "log"   (Löw et al. 2012, E2):        r = sqrt(w) * (log(1 + y c) - log(1 + f c)).
+          Löw's sin(theta_i) factor is the solid-angle Jacobian of a uniform angular grid;
+          here the weight w is already the sample's solid-angle measure, so it replaces
+          sin(theta_i) (multiplying both in would count the measure twice).
+- "cbrt"  (cube-root compression, Forés et al. 2012):
+                                        r = sqrt(w) * (cbrt(y c + eps) - cbrt(f c + eps)),
+          eps = 1e-6 keeps the derivative finite where f c = 0.
+
+Error measures (same for every metric), with d = (y - f) c over the fitted samples:
+  rmse = sqrt(sum w d^2 / (3 sum w)),  relative_error = sqrt(sum w d^2 / sum w (y c)^2)
+(relative_error is 0 when both sums are 0, i.e. black data fitted exactly).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from brdf.errors import UnknownNameError
+
+METRICS: tuple[str, ...] = ("ngan", "log", "cbrt")
+CBRT_EPS = 1e-6
+DEFAULT_GRAZING_CUTOFF_DEG = 80.0
+
+
+def check_metric(name: str) -> str:
+    if name not in METRICS:
+        raise UnknownNameError(f"unknown metric {name!r} (choose from {', '.join(METRICS)})")
+    return name
+
+
+def is_linear(metric: str) -> bool:
+    """True when the residual is linear in f (so kd, ks can be solved in closed form)."""
+    return metric == "ngan"
+
+
+def metric_residual(
+    metric: str, measured: jnp.ndarray, fitted: jnp.ndarray, cos_i: jnp.ndarray, root_w: jnp.ndarray
+) -> jnp.ndarray:
+    """Residual (3, N) of `metric` for channel-major `measured` and `fitted` (3, N);
+    `root_w` (N,) is sqrt(w) / sqrt(3 sum w) (0 on padding)."""
+    c = cos_i
+    rw = root_w
+    if metric == "ngan":
+        return rw * (measured - fitted) * c
+    if metric == "log":
+        return rw * (jnp.log1p(jnp.maximum(measured * c, 0.0)) - jnp.log1p(fitted * c))
+    if metric == "cbrt":
+        return rw * (jnp.cbrt(measured * c + CBRT_EPS) - jnp.cbrt(fitted * c + CBRT_EPS))
+    raise UnknownNameError(f"unknown metric {metric!r} (choose from {', '.join(METRICS)})")
+
+
+def error_measures(
+    measured: jnp.ndarray, fitted: jnp.ndarray, cos_i: jnp.ndarray, weight: jnp.ndarray
+) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """(rmse, relative_error) of f_r cos(theta_i), channel-major (3, N) values; `weight` (N,)
+    is w (0 on padding)."""
+    c = cos_i
+    w = weight
+    diff2 = jnp.sum(w * ((measured - fitted) * c) ** 2)
+    ref2 = jnp.sum(w * (measured * c) ** 2)
+    rmse = jnp.sqrt(diff2 / (3.0 * jnp.sum(weight)))
+    relative = jnp.where(diff2 > 0, jnp.sqrt(diff2 / jnp.where(ref2 > 0, ref2, 1.0)), 0.0)
+    relative = jnp.where((ref2 > 0) | (diff2 == 0), relative, jnp.inf)
+    return rmse, relative

@@ -1,0 +1,52 @@
+"""Solver configurations: the four optimistix solvers a fit can use, by name.
+
+Least-squares solvers (Levenberg-Marquardt, Gauss-Newton, dogleg) act on the residual
+vector; BFGS minimises half the sum of squares of the same residual.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import optimistix as optx
+
+from brdf.errors import InvalidParameterError, UnknownNameError
+
+SOLVERS: tuple[str, ...] = ("levenberg-marquardt", "gauss-newton", "dogleg", "bfgs")
+DEFAULT_SOLVER = "levenberg-marquardt"
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """A solver by name with its relative and absolute tolerances (on steps and on the loss)."""
+
+    name: str = DEFAULT_SOLVER
+    rtol: float = 1e-8
+    atol: float = 1e-12
+
+    def __post_init__(self) -> None:
+        check_solver(self.name)
+        if not (self.rtol > 0 and self.atol > 0):
+            raise InvalidParameterError(
+                f"solver tolerances must be > 0, got rtol={self.rtol}, atol={self.atol}"
+            )
+
+    @property
+    def least_squares(self) -> bool:
+        return self.name != "bfgs"
+
+    def build(self) -> optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser:
+        """The optimistix solver object."""
+        if self.name == "levenberg-marquardt":
+            return optx.LevenbergMarquardt(rtol=self.rtol, atol=self.atol)
+        if self.name == "gauss-newton":
+            return optx.GaussNewton(rtol=self.rtol, atol=self.atol)
+        if self.name == "dogleg":
+            return optx.Dogleg(rtol=self.rtol, atol=self.atol)
+        return optx.BFGS(rtol=self.rtol, atol=self.atol)
+
+
+def check_solver(name: str) -> str:
+    if name not in SOLVERS:
+        raise UnknownNameError(f"unknown solver {name!r} (choose from {', '.join(SOLVERS)})")
+    return name
