@@ -1,6 +1,7 @@
 """Plot helpers for reports: each takes a matplotlib `ax` (plus data) and returns the `ax`.
 
-Only the Agg backend is used (no display needed). Conventions:
+No backend is selected here: the report draws on `matplotlib.figure.Figure` objects, which
+render with Agg without touching pyplot's global state (no display needed). Conventions:
 
 - Lobe plots live in the plane of incidence. The light comes from azimuth pi (x < 0), so the
   mirror direction of an incidence angle theta_i sits at signed theta_o = +theta_i and the
@@ -16,14 +17,11 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 import matplotlib
+import matplotlib.colors as mcolors
+import numpy as np
+from matplotlib.ticker import MaxNLocator
 
-matplotlib.use("Agg")
-
-import matplotlib.colors as mcolors  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
-
-from brdf.errors import InvalidParameterError  # noqa: E402
+from brdf.errors import InvalidParameterError
 
 LOBE_INCIDENCE_DEG: tuple[float, ...] = (0.0, 30.0, 60.0, 75.0)
 """Incidence angles (degrees) of the report's lobe plots."""
