@@ -477,6 +477,8 @@ def _status(code: int, params: Mapping, loss: float, model: BRDFModel, max_steps
             notes.append(f"{p.name} at its upper limit {p.upper:g} (the data do not resolve it)")
         if p.name in ("roughness",) and v <= 1e-3:
             notes.append(f"{p.name}={float(v):.3g} at the narrow end (the data do not resolve it)")
+    if "ks" in params and np.all(np.asarray(params["ks"]) == 0):
+        notes.append("ks = 0: the data show no lobe, so its shape is not determined")
     if notes:
         message += "; " + "; ".join(notes)
     return status, message
@@ -612,7 +614,10 @@ def fit(
     finite_runs = [r for r in runs if math.isfinite(r[0])]
     best = min(finite_runs, key=lambda r: r[0]) if finite_runs else runs[0]
     loss, iterations, params, out = best
-    agreed = sum(1 for r in finite_runs if abs(r[0] - loss) <= AGREEMENT_RTOL * abs(loss) + 1e-300)
+    # Agreement floor: losses this small relative to the data's own energy are rounding.
+    energy = float(np.sum(weight[:, None] * (values * wi[:, 2:3]) ** 2) / (3.0 * weight.sum()))
+    floor = (1e-12 if x64 else 1e-6) * energy
+    agreed = sum(1 for r in finite_runs if abs(r[0] - loss) <= AGREEMENT_RTOL * abs(loss) + floor)
     status, message = _status(int(out["code"]), params, loss, model, int(max_steps))
     if len(stages) > 1 and status == "converged":
         message += f" (started from the variable-projection ngan fit, then {metric})"
@@ -669,3 +674,36 @@ def _public_value(model: BRDFModel, name: str, value) -> float | tuple[float, fl
     if model.parameter(name).colour:
         return tuple(float(x) for x in np.broadcast_to(v, (3,)))
     return float(v)
+
+
+def fit_many(
+    data_specs,
+    models,
+    *,
+    bin_position: str = "centre",
+    stride: int = 1,
+    seed: int = 0,
+    progress=None,
+    **options,
+) -> list[FitResult]:
+    """Fit every model to every data set; one `FitResult` per (data, model), in that order.
+
+    data_specs: Samples, MERLTables, catalog names or paths (each loaded once). models:
+    names or `BRDFModel`s. `progress`, if given, is called with each finished result.
+    Other keyword options are passed to `fit`.
+    """
+    models = [get_model(m) for m in models]
+    for key in ("metric", "solver"):
+        if key in options:
+            (check_metric if key == "metric" else check_solver)(options[key])
+    results = []
+    for spec in data_specs:
+        name, samples = _load(spec, bin_position=bin_position, stride=stride, seed=seed)
+        for model in models:
+            result = fit(
+                model, samples, material=name, bin_position=bin_position, seed=seed, **options
+            )
+            results.append(result)
+            if progress is not None:
+                progress(result)
+    return results
