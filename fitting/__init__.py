@@ -2,13 +2,18 @@
 
 from .engine import FitResult, enable_compilation_cache, fit, fit_many
 from .metrics import METRICS
+from .report import DEFAULT_MATERIALS, MaterialReport, Report, build_report
 from .solvers import SOLVERS
 from .tables import read_params, write_tables
 
 __all__: list[str] = [
+    "DEFAULT_MATERIALS",
     "METRICS",
     "SOLVERS",
     "FitResult",
+    "MaterialReport",
+    "Report",
+    "build_report",
     "enable_compilation_cache",
     "fit",
     "fit_many",

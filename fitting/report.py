@@ -50,7 +50,7 @@ DEFAULT_MATERIALS: tuple[str, ...] = (
 )
 """One catalog material per family: metal, near-mirror, plastic, clear-coated paint, fabric,
 diffuse."""
-DEFAULT_SCENES: tuple[str, ...] = ("three-lights",)
+DEFAULT_SCENES: tuple[str, ...] = ("three-lights", "grazing")
 DEFAULT_STRIDE = 2
 DEFAULT_SPP = 16
 DEFAULT_RESOLUTION = (128, 128)
@@ -454,8 +454,14 @@ def _psnr_of(material: MaterialReport, model: str, scene: str) -> float | None:
 
 
 def _best_render_model(material: MaterialReport, scene: str) -> str | None:
-    scored = [(p, f.model) for f in material.fits if (p := _psnr_of(material, f.model, scene))]
-    return max(scored)[1] if scored else None
+    """Highest PSNR in `scene`; equal PSNRs go to the cheaper model (registry order)."""
+    order = list(MODELS)
+    scored = [
+        (-p, order.index(f.model) if f.model in order else len(order), f.model)
+        for f in material.fits
+        if (p := _psnr_of(material, f.model, scene)) is not None
+    ]
+    return min(scored)[2] if scored else None
 
 
 def summary_text(materials: Sequence[MaterialReport], *, metric: str, scenes: Sequence[str]) -> str:
