@@ -717,8 +717,8 @@ def _document(
         Paragraph(
             f"Materials: {', '.join(m.material for m in materials)}. Models: "
             f"{', '.join(settings['models'])}. Metric: {metric}. Data: the MERL grid "
-            f"(90 x 90 x 180 cells, bin position {settings['bin_position']}), every "
-            f"{settings['stride']}-th cell per axis fitted. Renders: "
+            f"(90 x 90 x 180 cells, bin position {settings['bin_position']}), one cell in "
+            f"{settings['stride']} per axis fitted (stride {settings['stride']}). Renders: "
             f"{', '.join(scenes) or 'none'} at {settings['resolution'][0]}x"
             f"{settings['resolution'][1]} pixels, {settings['spp']} spp. Seed {settings['seed']}."
         ),
