@@ -51,7 +51,7 @@ fi
 
 case "$action" in
     setup) ;;
-    demo) exec .venv/bin/brdf-fit demo "$@" ;;
+    demo) exec .venv/bin/brdf-fit report --out-dir reports/default "$@" ;;
     test) exec .venv/bin/python -m pytest "$@" ;;
     *) echo "usage: bash scripts/bootstrap.sh [setup|demo|test] [args...]" >&2; exit 2 ;;
 esac
