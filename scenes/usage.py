@@ -1,0 +1,428 @@
+"""Scene usage: which (wi, wo) direction pairs a scene exercises, and how much each matters.
+
+`compute_usage` traces the scene with Mitsuba (``llvm_ad_rgb``):
+
+1. Camera rays: ``rays_per_pixel`` jittered rays per pixel of a ``resolution`` film (seeded
+   numpy random numbers), each carrying the pixel coverage ``1 / rays_per_pixel`` times the
+   sensor's ray weight.
+2. At each hit of the object: the local-frame view direction ``wo = si.to_local(-ray.d)``
+   (Mitsuba's ``si.wi``) and, for every emitter, sampled directions towards it,
+   ``wi = si.to_local(ds.d)`` from ``emitter.sample_direction`` (one sample for delta
+   lights: point, spot, directional; ``light_samples`` samples for others, e.g. the constant
+   environment), with a shadow ray for visibility.
+3. Weight of a pair: its contribution to the image, ``mean_RGB(emitted radiance / pdf) *
+   cos(theta_i) * pixel coverage`` (``spec`` of ``sample_direction`` is the radiance divided
+   by the sampling density, and includes the inverse-square fall-off and spot profile);
+   pairs with either cosine <= 0 or an occluded light carry nothing.
+4. The pairs are accumulated into the MERL half/difference grid (90 x 90 x 180) with
+   `brdf.merl.merl_indices` (the reference reader's nearest-bin math, phi_diff folded by
+   reciprocity) and normalised to sum 1. The scattered pairs can be kept as well.
+
+The total RGB light reaching the viewed surface (``light_rgb``: per channel sum of
+radiance/pdf * cos * coverage) tells whether the scene is lit in grey.
+
+File format (``.npz``, numpy ``savez_compressed``, read with ``allow_pickle=False``):
+``usage`` (90, 90, 180) float64 summing to 1; ``light_rgb`` (3,) float64; ``metadata`` a
+0-d string of JSON (keys sorted: scene, resolution, rays_per_pixel, light_samples, seed,
+n_pairs, ...); ``error_weights`` (90, 90, 180) summing to 1 (see `SceneUsage`); optionally
+``wi``, ``wo`` (M, 3) and ``pair_weights`` (M,) summing to 1.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+
+import numpy as np
+
+from brdf._atomic import atomic_output
+from brdf.errors import DataFormatError, InvalidParameterError, UnknownNameError
+from brdf.merl import MERL_SHAPE, N_CELLS, cell_weights, merl_indices
+from brdf.samples import metadata_json
+
+from ._mitsuba import load_mitsuba
+
+DEFAULT_RESOLUTION = (128, 128)
+DEFAULT_RAYS_PER_PIXEL = 4
+DEFAULT_LIGHT_SAMPLES = 16
+GREY_LIGHT_TOLERANCE = 1e-3
+"""Lights count as grey when (max - min) / max of `light_rgb` is at most this."""
+
+
+@dataclass(frozen=True, eq=False)
+class SceneUsage:
+    """How a scene uses the BRDF: contribution-weighted (wi, wo) pairs on the MERL grid.
+
+    usage: (90, 90, 180) float64 >= 0, summing to 1 (theta_half, theta_diff, phi_diff cells).
+    light_rgb: (3,) total RGB light reaching the viewed surface (arbitrary units, relative).
+    metadata: provenance (scene, resolution, rays_per_pixel, light_samples, seed, n_pairs).
+    wi, wo, pair_weights: the scattered pairs ((M, 3), (M, 3), (M,) summing to 1) or None.
+    error_weights: (90, 90, 180) summing to 1, or None: per cell the sum over its pairs of
+    ``pixel coverage * mean_RGB(radiance / pdf)^2 / samples``, the weight with which an error
+    of f_r cos(theta_i) in the cell enters the image's squared error (cross terms between
+    lights and samples ignored). Scene-aware fits use it (`fitting.selection`).
+    Arrays are read-only.
+    """
+
+    usage: np.ndarray
+    light_rgb: np.ndarray
+    metadata: Mapping[str, object] = field(default_factory=dict)
+    wi: np.ndarray | None = None
+    wo: np.ndarray | None = None
+    pair_weights: np.ndarray | None = None
+    error_weights: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        usage = np.array(self.usage, dtype=np.float64)
+        if usage.shape != MERL_SHAPE:
+            raise InvalidParameterError(f"SceneUsage.usage: shape {usage.shape}, expected {MERL_SHAPE}")
+        if not np.all(np.isfinite(usage)) or np.any(usage < 0):
+            raise InvalidParameterError("SceneUsage.usage: values must be finite and >= 0")
+        light = np.array(self.light_rgb, dtype=np.float64).reshape(-1)
+        if light.shape != (3,) or not np.all(np.isfinite(light)):
+            raise InvalidParameterError("SceneUsage.light_rgb: expected 3 finite numbers")
+        arrays = {"usage": usage, "light_rgb": light}
+        if self.error_weights is not None:
+            error = np.array(self.error_weights, dtype=np.float64)
+            if error.shape != MERL_SHAPE or not np.all(np.isfinite(error)) or np.any(error < 0):
+                raise InvalidParameterError(
+                    f"SceneUsage.error_weights: expected {MERL_SHAPE} finite values >= 0"
+                )
+            arrays["error_weights"] = error
+        pairs = (self.wi, self.wo, self.pair_weights)
+        if any(p is not None for p in pairs):
+            if any(p is None for p in pairs):
+                raise InvalidParameterError("SceneUsage: wi, wo and pair_weights go together")
+            wi, wo = (np.array(p, dtype=np.float64) for p in pairs[:2])
+            pw = np.array(self.pair_weights, dtype=np.float64).reshape(-1)
+            if wi.shape != wo.shape or wi.ndim != 2 or wi.shape[1] != 3 or pw.shape != wi.shape[:1]:
+                raise InvalidParameterError(
+                    f"SceneUsage pairs: shapes {wi.shape}, {wo.shape}, {pw.shape} do not match"
+                )
+            arrays.update(wi=wi, wo=wo, pair_weights=pw)
+        for name, a in arrays.items():
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+        object.__setattr__(self, "metadata", MappingProxyType(dict(self.metadata)))
+
+    @property
+    def scene(self) -> str:
+        return str(self.metadata.get("scene", "unknown"))
+
+    @property
+    def lights_grey(self) -> bool:
+        """True when the light reaching the surface has equal RGB (within 1e-3 relative)."""
+        top = float(np.max(self.light_rgb))
+        if top <= 0.0:
+            return True
+        return float(np.ptp(self.light_rgb)) / top <= GREY_LIGHT_TOLERANCE
+
+    def density(self, *, kind: str = "usage") -> np.ndarray:
+        """(90, 90, 180) per unit measure (/ `brdf.merl.cell_weights`, 1/sr^2) of ``"usage"``
+        or ``"error"`` (`error_weights`, falling back to `usage` when absent)."""
+        return self.grid(kind) / cell_weights()
+
+    def grid(self, kind: str = "usage") -> np.ndarray:
+        """The ``"usage"`` grid or the ``"error"`` grid (`usage` when none is stored)."""
+        if kind not in ("usage", "error"):
+            raise InvalidParameterError(f"usage kind must be 'usage' or 'error', got {kind!r}")
+        if kind == "error" and self.error_weights is not None:
+            return self.error_weights
+        return self.usage
+
+    def marginal(self) -> np.ndarray:
+        """(90, 90) usage summed over phi_diff: theta_half (rows) x theta_diff (columns)."""
+        return self.usage.sum(axis=2)
+
+    def coverage(self) -> float:
+        """Fraction of the 1,458,000 cells with non-zero usage."""
+        return float(np.count_nonzero(self.usage)) / N_CELLS
+
+
+def _load_scene(mi, scene: str | os.PathLike, resolution: tuple[int, int]):
+    """(mitsuba scene, label): a built-in scene name (SCENES) or a Mitsuba XML file."""
+    from .scene_defs import SCENES
+
+    text = os.fspath(scene)
+    if text in SCENES:
+        built = SCENES[text].build({"type": "diffuse"}, tuple(resolution), 1)
+        return mi.load_dict(built), text
+    path = Path(text)
+    if path.suffix.lower() == ".xml":
+        if not path.is_file():
+            raise DataFormatError(f"{path}: no such scene file")
+        try:
+            return mi.load_file(str(path)), str(path)
+        except Exception as exc:  # Mitsuba raises RuntimeError with its parser message
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise DataFormatError(f"{path}: Mitsuba cannot load the scene ({first})") from None
+    raise UnknownNameError(
+        f"unknown scene {text!r} (choose from {', '.join(SCENES)}, or give a Mitsuba .xml file)"
+    )
+
+
+def _check(resolution, rays_per_pixel, light_samples, seed) -> None:
+    if len(resolution) != 2 or any(int(r) != r or not 1 <= r <= 4096 for r in resolution):
+        raise InvalidParameterError(f"resolution must be (width, height) in [1, 4096], got {resolution}")
+    if int(rays_per_pixel) != rays_per_pixel or not 1 <= rays_per_pixel <= 256:
+        raise InvalidParameterError(f"rays_per_pixel must be an integer in [1, 256], got {rays_per_pixel}")
+    if int(light_samples) != light_samples or not 1 <= light_samples <= 1024:
+        raise InvalidParameterError(f"light_samples must be an integer in [1, 1024], got {light_samples}")
+    if int(seed) != seed or seed < 0:
+        raise InvalidParameterError(f"seed must be a non-negative integer, got {seed}")
+
+
+def _columns(value, n: int) -> np.ndarray:
+    """(n, 3) float64 of a Dr.Jit 3-vector (literal widths broadcast)."""
+    a = np.array(value, dtype=np.float64).reshape(3, -1)
+    return np.ascontiguousarray(np.broadcast_to(a, (3, n)).T)
+
+
+def _mask(value, n: int) -> np.ndarray:
+    return np.broadcast_to(np.array(value, dtype=bool).reshape(-1), (n,))
+
+
+def compute_usage(
+    scene: str | os.PathLike,
+    *,
+    resolution: tuple[int, int] = DEFAULT_RESOLUTION,
+    rays_per_pixel: int = DEFAULT_RAYS_PER_PIXEL,
+    light_samples: int = DEFAULT_LIGHT_SAMPLES,
+    seed: int = 0,
+    object_id: str | None = None,
+    keep_pairs: bool = False,
+) -> SceneUsage:
+    """The usage table of `scene` (a `SCENES` name or a Mitsuba .xml file); see the module doc.
+
+    For an XML scene with several shapes, `object_id` names the one to fit (its ``id``);
+    hits on other shapes are ignored (they still occlude). The camera is the scene's first
+    sensor; for a built-in scene the film is `resolution` (width, height), for an XML file
+    the file's own film size is used. Deterministic for a seed.
+    """
+    _check(resolution, rays_per_pixel, light_samples, seed)
+    mi = load_mitsuba()
+    import drjit as dr
+
+    loaded, label = _load_scene(mi, scene, resolution)
+    shapes = list(loaded.shapes())
+    target = None
+    if object_id is not None:
+        matches = [s for s in shapes if s.id() == object_id]
+        if not matches:
+            raise InvalidParameterError(
+                f"{label}: no shape with id {object_id!r} (ids: {', '.join(s.id() for s in shapes)})"
+            )
+        target = matches[0]
+    elif len(shapes) != 1:
+        raise InvalidParameterError(
+            f"{label}: {len(shapes)} shapes; name the object to fit with object_id "
+            f"(ids: {', '.join(s.id() for s in shapes)})"
+        )
+    sensor = loaded.sensors()[0]
+    width, height = (int(v) for v in sensor.film().crop_size())
+    rng = np.random.default_rng(seed)
+
+    n_rays = width * height * rays_per_pixel
+    pixel = np.repeat(np.arange(width * height), rays_per_pixel)
+    px = (pixel % width + rng.random(n_rays)) / width
+    py = (pixel // width + rng.random(n_rays)) / height
+    ray, ray_weight = sensor.sample_ray(
+        0.0, 0.5, mi.Point2f(px.astype(np.float32), py.astype(np.float32)), mi.Point2f(0.5, 0.5)
+    )
+    si = loaded.ray_intersect(ray)
+    active = si.is_valid()
+    if target is not None:
+        active &= dr.eq(si.shape, mi.ShapePtr(target)) if hasattr(dr, "eq") else si.shape == target
+    wo_local = si.to_local(-ray.d)
+    coverage = _columns(ray_weight, n_rays).mean(axis=1) / rays_per_pixel
+    wo_np = _columns(wo_local, n_rays)
+    act_np = _mask(active, n_rays)
+
+    all_wi, all_wo, all_w, all_e = [], [], [], []
+    light_rgb = np.zeros(3)
+    for emitter in loaded.emitters():
+        delta = mi.has_flag(emitter.flags(), mi.EmitterFlags.Delta)
+        count = 1 if delta else int(light_samples)
+        for _ in range(count):
+            u = rng.random((2, n_rays)).astype(np.float32)
+            ds, spec = emitter.sample_direction(si, mi.Point2f(u[0], u[1]), active)
+            shadow = si.spawn_ray_to(ds.p)
+            visible = active & ~loaded.ray_test(shadow, active) & (ds.pdf > 0)
+            wi_local = si.to_local(ds.d)
+            wi_np = _columns(wi_local, n_rays)
+            spec_np = _columns(spec, n_rays)
+            keep = (
+                _mask(visible, n_rays)
+                & act_np
+                & (wi_np[:, 2] > 0)
+                & (wo_np[:, 2] > 0)
+                & np.all(np.isfinite(spec_np), axis=1)
+            )
+            scale = (wi_np[keep, 2] * coverage[keep] / count)[:, None]
+            rgb = spec_np[keep] * scale
+            light_rgb += rgb.sum(axis=0)
+            all_wi.append(wi_np[keep])
+            all_wo.append(wo_np[keep])
+            all_w.append(rgb.mean(axis=1))
+            all_e.append(coverage[keep] * np.mean(spec_np[keep], axis=1) ** 2 / count)
+    wi = np.concatenate(all_wi) if all_wi else np.zeros((0, 3))
+    wo = np.concatenate(all_wo) if all_wo else np.zeros((0, 3))
+    weight = np.concatenate(all_w) if all_w else np.zeros(0)
+    error = np.concatenate(all_e) if all_e else np.zeros(0)
+    positive = weight > 0
+    wi, wo, weight, error = wi[positive], wo[positive], weight[positive], error[positive]
+    if weight.size == 0 or not math.isfinite(float(weight.sum())):
+        raise InvalidParameterError(
+            f"{label}: the camera sees no lit surface of the object (no usable direction pairs)"
+        )
+    wi = wi / np.linalg.norm(wi, axis=1, keepdims=True)
+    wo = wo / np.linalg.norm(wo, axis=1, keepdims=True)
+    weight = weight / weight.sum()
+    grid = accumulate_pairs(wi, wo, weight)
+    error_grid = accumulate_pairs(wi, wo, error)
+    metadata = {
+        "scene": label,
+        "resolution": [width, height],
+        "rays_per_pixel": int(rays_per_pixel),
+        "light_samples": int(light_samples),
+        "seed": int(seed),
+        "n_pairs": int(weight.size),
+        "n_emitters": len(loaded.emitters()),
+        "object_id": object_id,
+    }
+    if keep_pairs:
+        return SceneUsage(grid, light_rgb, metadata, wi, wo, weight, error_grid)
+    return SceneUsage(grid, light_rgb, metadata, error_weights=error_grid)
+
+
+def accumulate_pairs(wi: np.ndarray, wo: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """(90, 90, 180) sum of `weight` per nearest MERL cell of each pair, normalised to sum 1."""
+    i_th, i_td, i_pd = merl_indices(wi, wo)
+    flat = (i_th * MERL_SHAPE[1] + i_td) * MERL_SHAPE[2] + i_pd
+    grid = np.bincount(flat, weights=weight, minlength=N_CELLS).astype(np.float64)
+    total = grid.sum()
+    if total > 0:
+        grid /= total
+    return grid.reshape(MERL_SHAPE)
+
+
+# --- Files ------------------------------------------------------------------------------------
+
+
+def write_usage(usage: SceneUsage, path: str | os.PathLike, *, force: bool = False) -> None:
+    """Write `usage` as ``.npz`` (see the module docstring), atomically."""
+    path = Path(path)
+    if path.suffix.lower() != ".npz":
+        raise InvalidParameterError(f"{path}: a usage file must end in .npz")
+    arrays = {
+        "usage": usage.usage,
+        "light_rgb": usage.light_rgb,
+        "metadata": np.array(metadata_json(usage.metadata)),
+    }
+    if usage.wi is not None:
+        arrays.update(wi=usage.wi, wo=usage.wo, pair_weights=usage.pair_weights)
+    if usage.error_weights is not None:
+        arrays["error_weights"] = usage.error_weights
+    with atomic_output(path, force=force) as tmp:
+        with open(tmp, "wb") as handle:
+            np.savez_compressed(handle, **arrays)
+
+
+def read_usage(path: str | os.PathLike) -> SceneUsage:
+    """Read a usage ``.npz``; `DataFormatError` naming the file and the problem."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except FileNotFoundError:
+        raise DataFormatError(f"{path}: no such file") from None
+    except (OSError, ValueError, EOFError) as exc:
+        raise DataFormatError(f"{path}: not a readable usage .npz ({exc})") from None
+    for key in ("usage", "light_rgb"):
+        if key not in arrays:
+            raise DataFormatError(f"{path}: missing array {key!r}")
+    grid = arrays["usage"]
+    if grid.shape != MERL_SHAPE or not np.all(np.isfinite(grid)) or np.any(grid < 0):
+        raise DataFormatError(f"{path}: 'usage' must be {MERL_SHAPE} finite values >= 0")
+    total = float(grid.sum())
+    if not abs(total - 1.0) <= 1e-6:
+        raise DataFormatError(f"{path}: 'usage' sums to {total:.6g}, expected 1")
+    metadata: dict = {}
+    if "metadata" in arrays:
+        try:
+            metadata = json.loads(str(arrays["metadata"]))
+        except json.JSONDecodeError as exc:
+            raise DataFormatError(f"{path}: metadata is not valid JSON ({exc})") from None
+    metadata["source"] = str(path)
+    try:
+        return SceneUsage(
+            grid, arrays["light_rgb"], metadata, arrays.get("wi"), arrays.get("wo"),
+            arrays.get("pair_weights"), arrays.get("error_weights"),
+        )  # fmt: skip
+    except InvalidParameterError as exc:
+        raise DataFormatError(f"{path}: {exc}") from None
+
+
+def load_usage(scene: str | os.PathLike | SceneUsage, **options) -> SceneUsage:
+    """A `SceneUsage` as given, read from a usage ``.npz``, or computed for a scene/XML file."""
+    if isinstance(scene, SceneUsage):
+        return scene
+    text = os.fspath(scene)
+    if text.lower().endswith(".npz"):
+        return read_usage(text)
+    return compute_usage(text, **options)
+
+
+# --- Plot -------------------------------------------------------------------------------------
+
+
+def plot_usage(usage: SceneUsage, ax):
+    """theta_half x theta_diff marginal (summed over phi_diff) on a log colour scale; returns ax.
+
+    Axes in degrees at the cells' centres (theta_half's bins are non-uniform: the image is
+    drawn on the true bin edges). Cells with no usage are left blank.
+    """
+    from matplotlib.colors import LogNorm
+
+    marginal = usage.marginal()
+    edges_h = np.degrees((np.arange(MERL_SHAPE[0] + 1) / MERL_SHAPE[0]) ** 2 * (math.pi / 2))
+    edges_d = np.linspace(0.0, 90.0, MERL_SHAPE[1] + 1)
+    positive = marginal[marginal > 0]
+    masked = np.ma.masked_less_equal(marginal, 0.0)
+    vmin = float(positive.min()) if positive.size else 1e-12
+    vmax = float(positive.max()) if positive.size else 1.0
+    mesh = ax.pcolormesh(
+        edges_d, edges_h, masked, norm=LogNorm(vmin=vmin, vmax=max(vmax, vmin * 10)), cmap="viridis"
+    )
+    ax.set_xlabel("theta_diff (deg)")
+    ax.set_ylabel("theta_half (deg)")
+    ax.set_title(f"usage of {usage.scene} (sum over phi_diff, log scale)", fontsize=9)
+    ax.figure.colorbar(mesh, ax=ax, label="fraction of image contribution")
+    return ax
+
+
+def write_usage_plot(usage: SceneUsage, path: str | os.PathLike, *, force: bool = True) -> None:
+    """`plot_usage` saved as PNG at `path`, atomically."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(5.2, 4.2), layout="constrained")
+    plot_usage(usage, fig.subplots())
+    with atomic_output(path, force=force) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+
+
+__all__ = [
+    "SceneUsage",
+    "accumulate_pairs",
+    "compute_usage",
+    "load_usage",
+    "plot_usage",
+    "read_usage",
+    "write_usage",
+    "write_usage_plot",
+]
