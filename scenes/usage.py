@@ -33,6 +33,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -80,7 +81,9 @@ class SceneUsage:
     def __post_init__(self) -> None:
         usage = np.array(self.usage, dtype=np.float64)
         if usage.shape != MERL_SHAPE:
-            raise InvalidParameterError(f"SceneUsage.usage: shape {usage.shape}, expected {MERL_SHAPE}")
+            raise InvalidParameterError(
+                f"SceneUsage.usage: shape {usage.shape}, expected {MERL_SHAPE}"
+            )
         if not np.all(np.isfinite(usage)) or np.any(usage < 0):
             raise InvalidParameterError("SceneUsage.usage: values must be finite and >= 0")
         light = np.array(self.light_rgb, dtype=np.float64).reshape(-1)
@@ -168,11 +171,17 @@ def _load_scene(mi, scene: str | os.PathLike, resolution: tuple[int, int]):
 
 def _check(resolution, rays_per_pixel, light_samples, seed) -> None:
     if len(resolution) != 2 or any(int(r) != r or not 1 <= r <= 4096 for r in resolution):
-        raise InvalidParameterError(f"resolution must be (width, height) in [1, 4096], got {resolution}")
+        raise InvalidParameterError(
+            f"resolution must be (width, height) in [1, 4096], got {resolution}"
+        )
     if int(rays_per_pixel) != rays_per_pixel or not 1 <= rays_per_pixel <= 256:
-        raise InvalidParameterError(f"rays_per_pixel must be an integer in [1, 256], got {rays_per_pixel}")
+        raise InvalidParameterError(
+            f"rays_per_pixel must be an integer in [1, 256], got {rays_per_pixel}"
+        )
     if int(light_samples) != light_samples or not 1 <= light_samples <= 1024:
-        raise InvalidParameterError(f"light_samples must be an integer in [1, 1024], got {light_samples}")
+        raise InvalidParameterError(
+            f"light_samples must be an integer in [1, 1024], got {light_samples}"
+        )
     if int(seed) != seed or seed < 0:
         raise InvalidParameterError(f"seed must be a non-negative integer, got {seed}")
 
@@ -337,11 +346,11 @@ def read_usage(path: str | os.PathLike) -> SceneUsage:
     """Read a usage ``.npz``; `DataFormatError` naming the file and the problem."""
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with open(path, "rb") as handle, np.load(handle, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
     except FileNotFoundError:
         raise DataFormatError(f"{path}: no such file") from None
-    except (OSError, ValueError, EOFError) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise DataFormatError(f"{path}: not a readable usage .npz ({exc})") from None
     for key in ("usage", "light_rgb"):
         if key not in arrays:
