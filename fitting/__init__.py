@@ -3,6 +3,7 @@
 from .engine import FitResult, enable_compilation_cache, fit, fit_many
 from .metrics import METRICS
 from .report import DEFAULT_MATERIALS, MaterialReport, Report, build_report
+from .selection import Selection, fit_for_scene, scene_study, scene_weights, select_model
 from .solvers import SOLVERS
 from .tables import read_params, write_tables
 
@@ -18,5 +19,10 @@ __all__: list[str] = [
     "fit",
     "fit_many",
     "read_params",
+    "Selection",
+    "fit_for_scene",
+    "scene_study",
+    "scene_weights",
+    "select_model",
     "write_tables",
 ]

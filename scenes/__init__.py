@@ -10,6 +10,7 @@ from .plugins import model_bsdf_dict, register_plugins, table_bsdf_dict
 from .render import Reference, compare, read_exr, render, write_exr
 from .scene_defs import SCENES, SceneSpec
 from .sources import load_reflectance, load_table, synthesize
+from .usage import SceneUsage, compute_usage, read_usage, write_usage
 
 __all__ = [
     "CATALOG",
@@ -33,4 +34,8 @@ __all__ = [
     "render",
     "table_bsdf_dict",
     "write_exr",
+    "SceneUsage",
+    "compute_usage",
+    "read_usage",
+    "write_usage",
 ]
