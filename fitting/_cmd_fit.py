@@ -41,6 +41,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--grazing-cutoff", type=float, default=DEFAULT_GRAZING_CUTOFF_DEG,
                         metavar="DEG", help="exclude theta_i or theta_o above DEG (default 80)")  # fmt: skip
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no table")
+    parser.add_argument("--scene", default=None,
+                        help="fit for a scene: built-in name, Mitsuba .xml or usage .npz")  # fmt: skip
+    parser.add_argument("--select", action="store_true",
+                        help="with --scene: pick the cheapest model meeting --tolerance")  # fmt: skip
+    parser.add_argument(
+        "--tolerance", default="35dB", help="in-scene PSNR (35dB) or rel. L2 (0.05)"
+    )
+    parser.add_argument("--channels", default="rgb", help="rgb, or auto (say if grey suffices)")
     parser.set_defaults(func=run)
 
 
@@ -66,6 +74,31 @@ def run(args: argparse.Namespace) -> int:
             bar.set_postfix_str(f"{result.material} / {result.model}", refresh=False)
             bar.update(1)
 
+    if args.select and not args.scene:
+        raise InvalidParameterError("--select needs --scene")
+    if args.scene:
+        from .selection import fit_for_scene, select_model
+
+        if bar is not None:
+            bar.close()
+
+        common = dict(metric=args.metric, solver=args.solver, bin_position=args.bin_position,
+                      stride=args.stride, restarts=args.restarts, seed=args.seed,
+                      max_steps=args.max_steps, precision=args.precision)  # fmt: skip
+        results = []
+        for spec in specs:
+            if args.select:
+                sel = select_model(spec, args.scene, args.tolerance, models=models,
+                                   channels=args.channels, **common)  # fmt: skip
+                if not args.quiet:
+                    print("\n".join(sel.lines()))
+                results.append(sel.final_fit)
+            else:
+                results += [fit_for_scene(m, spec, args.scene, **common) for m in models]
+        write_tables(results, args.out_dir)
+        if not args.quiet:
+            print(params_markdown(results), end="")
+        return 0
     try:
         results = fit_many(
             specs, models, metric=args.metric, solver=args.solver, bin_position=args.bin_position,
