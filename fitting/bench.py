@@ -254,6 +254,8 @@ def run_bench(
                 )
     if int(repeats) < 1:
         raise InvalidParameterError(f"repeats must be >= 1, got {repeats}")
+    if baseline:
+        import scipy.optimize  # noqa: F401  (imported here, not inside the first timed call)
     if table is None:
         table = synthesize_bench_table(noise=noise, seed=seed)
     samples = table.to_samples(stride=int(stride))
