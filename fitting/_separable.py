@@ -29,12 +29,20 @@ class SeparableForm:
     `features(wi, wo)` (numpy float64, directions above the horizon) returns the geometric
     terms; `lobe(shape, features)` returns the lobe (N,) that multiplies ks, for a mapping
     of the shape parameters. Lambert has no lobe (`shape_names` empty, `lobe` None).
+
+    For compression the lobe also factors as  lobe = exp(log_scale) * core(shape, g), where
+    the feature `log_scale` (None: a scale of 1) does not depend on the shape and `core`
+    reads only the features named in `group_features`: samples sharing those features can
+    be merged exactly (see `engine._compress`).
     """
 
     model_name: str
     shape_names: tuple[str, ...]
     features: Callable[[np.ndarray, np.ndarray], dict[str, np.ndarray]]
     lobe: Callable[[Mapping[str, jnp.ndarray], Features], jnp.ndarray] | None
+    core: Callable[[Mapping[str, jnp.ndarray], Features], jnp.ndarray] | None = None
+    group_features: tuple[str, ...] = ()
+    log_scale: str | None = None
 
 
 def _safe_log_positive(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -108,14 +116,28 @@ def _torrance_lobe(shape: Mapping[str, jnp.ndarray], f: Features) -> jnp.ndarray
     return jnp.where(finite, jnp.exp(log_d), 0.0) * fresnel
 
 
+def _torrance_core(shape: Mapping[str, jnp.ndarray], f: Features) -> jnp.ndarray:
+    m = shape["roughness"]
+    f0 = shape["f0"]
+    fresnel = f0 + (1.0 - f0) * f["schlick"]
+    return jnp.exp(-f["tan2"] / (m * m) - 2.0 * jnp.log(m)) * fresnel
+
+
 SEPARABLE_FORMS: Mapping[str, SeparableForm] = MappingProxyType(
     {
         "lambert": SeparableForm("lambert", (), _no_features, None),
-        "phong": SeparableForm("phong", ("exponent",), _phong_features, _phong_lobe),
-        "blinn-phong": SeparableForm("blinn-phong", ("exponent",), _blinn_features, _blinn_lobe),
+        "phong": SeparableForm(
+            "phong", ("exponent",), _phong_features, _phong_lobe, _phong_lobe,
+            ("log_x", "positive"),
+        ),
+        "blinn-phong": SeparableForm(
+            "blinn-phong", ("exponent",), _blinn_features, _blinn_lobe, _blinn_lobe,
+            ("log_x", "positive"),
+        ),
         "torrance-sparrow": SeparableForm(
-            "torrance-sparrow", ("roughness", "f0"), _torrance_features, _torrance_lobe
+            "torrance-sparrow", ("roughness", "f0"), _torrance_features, _torrance_lobe,
+            _torrance_core, ("tan2", "schlick"), "log_geometry",
         ),
     }
-)
+)  # fmt: skip
 """Separable forms of the registry models, by model name."""

@@ -217,39 +217,140 @@ def _padded_length(n: int) -> int:
     return int(math.ceil(n / step) * step)
 
 
-def _prepare(problem: _Problem, wi, wo, values, weight, dtype) -> dict[str, np.ndarray]:
-    """Padded numpy arrays the compiled solver reads (padding rows carry zero weight)."""
+def _pad_rows(arrays: Mapping, n: int, fills: Mapping) -> dict:
+    """Pad every array's last axis from n to the bucketed length (fill per key, default 0)."""
+    extra = _padded_length(n) - n
+    out = {}
+    for key, a in arrays.items():
+        if isinstance(a, Mapping):
+            out[key] = _pad_rows(a, n, fills)
+        elif extra == 0 or np.ndim(a) == 0:
+            out[key] = a
+        else:
+            fill = fills.get(key, False if a.dtype == bool else 0.0)
+            widths = [(0, 0)] * (a.ndim - 1) + [(0, extra)]
+            out[key] = np.pad(a, widths, constant_values=fill)
+    return out
+
+
+def _prepare(problem: _Problem, wi, wo, values, weight, dtype, *, compress=True) -> dict:
+    """Padded arrays the compiled solver reads; padding rows carry zero weight.
+
+    Under variable projection the data enter through the weighted vectors b1 = a / pi
+    (kd's basis), s2 = a (ks's basis, times the lobe) and ya = a * y (3, rows) with
+    a = sqrt(w / (3 sum w)) cos(theta_i); when many samples share the lobe's features (the
+    MERL grid) they are merged exactly (`_compress`), and `constant` holds the part of the
+    loss no parameter can change.
+    """
     n = len(values)
-    n_pad = _padded_length(n)
-    extra = n_pad - n
-
-    def pad(a: np.ndarray, fill) -> np.ndarray:
-        if extra == 0:
-            return a
-        return np.concatenate([a, np.full((extra,) + a.shape[1:], fill, dtype=a.dtype)])
-
     total = float(weight.sum())
     cos_i = wi[:, 2]
-    arrays: dict[str, Any] = {
-        "values": np.ascontiguousarray(pad(values, 0.0).T),
-        "cos_i": pad(cos_i, 1.0),
-        "weight": pad(weight / total, 0.0),
-        "root_w": pad(np.sqrt(weight / (3.0 * total)), 0.0),
-    }
+    root_w = np.sqrt(weight / (3.0 * total))
     form = problem.form
+    features = form.features(wi, wo) if form is not None else {}
+    if problem.projection:
+        a = root_w * cos_i
+        ya = a * values.T
+        energy = float(np.sum(ya * ya))
+        if compress and form.lobe is not None and form.core is not None:
+            merged = _compress(form, features, a, ya, energy)
+            if merged is not None:
+                rows = len(merged["b1"])
+                return _cast(_pad_rows(merged, rows, {}), dtype)
+        arrays = {"b1": a / np.pi, "s2": a, "ya": ya, "features": features,
+                  "energy": np.asarray(energy)}  # fmt: skip
+        return _cast(_pad_rows(arrays, n, {"log_geometry": -np.inf}), dtype)
+    arrays: dict[str, Any] = {
+        "values": values.T,
+        "cos_i": cos_i,
+        "weight": weight / total,
+        "root_w": root_w,
+    }
     if form is not None:
-        features = form.features(wi, wo)
-        arrays["features"] = {
-            k: pad(v, 0.0 if v.dtype != bool else False) for k, v in features.items()
-        }
-        if "log_geometry" in arrays["features"]:
-            arrays["features"]["log_geometry"][n:] = -np.inf
+        arrays["features"] = features
     else:
-        arrays["wi"] = pad(wi, 0.0)
-        arrays["wo"] = pad(wo, 0.0)
-        arrays["wi"][n:, 2] = 1.0
-        arrays["wo"][n:, 2] = 1.0
-    return jax.tree_util.tree_map(lambda a: a.astype(dtype) if a.dtype.kind == "f" else a, arrays)
+        arrays["wi"], arrays["wo"] = wi.T, wo.T
+    out = _pad_rows(arrays, n, {"cos_i": 1.0, "log_geometry": -np.inf})
+    if form is None:  # padding directions: straight up, so that any model stays finite
+        out["wi"][2, n:] = 1.0
+        out["wo"][2, n:] = 1.0
+        out["wi"], out["wo"] = out["wi"].T.copy(), out["wo"].T.copy()
+    return _cast(out, dtype)
+
+
+def _cast(arrays: dict, dtype) -> dict:
+    def cast(a):
+        a = np.asarray(a)
+        return np.require(a, dtype=dtype, requirements="C") if a.dtype.kind == "f" else a
+
+    return jax.tree_util.tree_map(cast, arrays)
+
+
+def _group_ids(keys: np.ndarray) -> tuple[np.ndarray, int]:
+    """Group index per row of float64 `keys` (N, k), equal up to a relative 2**-40."""
+    bits = np.ascontiguousarray(keys, dtype=np.float64).view(np.int64) >> 12
+    if bits.shape[1] == 1:
+        _, inverse = np.unique(bits[:, 0], return_inverse=True)
+    else:
+        order = np.lexsort(bits.T[::-1])
+        ordered = bits[order]
+        starts = np.concatenate([[True], np.any(ordered[1:] != ordered[:-1], axis=1)])
+        inverse = np.empty(len(bits), dtype=np.int64)
+        inverse[order] = np.cumsum(starts) - 1
+    inverse = inverse.reshape(-1)
+    return inverse, int(inverse.max()) + 1
+
+
+def _compress(form: SeparableForm, features: Mapping, a, ya, energy: float) -> dict | None:
+    """Merge samples that share the lobe's group features, exactly.
+
+    Within a group the residual is t - kd/pi u1 - ks core u2 with u1 = a, u2 = a * scale
+    (t = a y per channel). Projecting onto an orthonormal basis of span(u1, u2), from the
+    2 x 2 Gram matrix G = V diag(lam) V^T (rows R = sqrt(lam) V^T, targets
+    z = lam^-1/2 V^T U^T t), keeps the loss up to a constant and its gradient and
+    Gauss-Newton matrix exactly. Returns None unless merging shrinks the data 4 times.
+    """
+    keys = np.stack([np.asarray(features[k], dtype=np.float64) for k in form.group_features], 1)
+    group, m = _group_ids(keys)
+    if 2 * m > len(a) / 4:
+        return None
+    scale = np.ones_like(a)
+    if form.log_scale is not None:
+        log_scale = features[form.log_scale]
+        finite = np.isfinite(log_scale)
+        scale = np.where(finite, np.exp(np.where(finite, log_scale, 0.0)), 0.0)
+    u1, u2 = a, a * scale
+
+    def total(x):
+        return np.bincount(group, weights=x, minlength=m)
+
+    gram = np.empty((m, 2, 2))
+    gram[:, 0, 0] = total(u1 * u1)
+    gram[:, 0, 1] = gram[:, 1, 0] = total(u1 * u2)
+    gram[:, 1, 1] = total(u2 * u2)
+    h = np.stack([np.stack([total(u1 * t), total(u2 * t)], -1) for t in ya])  # (3, m, 2)
+    lam, vec = np.linalg.eigh(gram)  # vec[:, :, i] is the eigenvector of lam[:, i]
+    keep = lam > 1e-13 * np.maximum(lam.max(axis=1, keepdims=True), 1e-300)
+    root = np.sqrt(np.where(keep, lam, 0.0))
+    r_rows = root[:, :, None] * np.swapaxes(vec, 1, 2)  # row i = sqrt(lam_i) v_i^T
+    proj = np.einsum("mji,cmj->cmi", vec, h)  # V^T h
+    z = np.where(keep, proj / np.where(keep, root, 1.0), 0.0)  # (3, m, 2)
+    rows = keep.reshape(-1)
+    counts = np.bincount(group, minlength=m)
+    merged = {k: total(np.asarray(features[k], dtype=np.float64)) / counts
+              for k in form.group_features}  # fmt: skip
+    if "positive" in merged:
+        merged["positive"] = merged["positive"] > 0.5
+        merged["log_x"] = np.where(merged["positive"], merged["log_x"], 0.0)
+    constant = max(energy - float(np.sum(z * z)), 0.0)
+    return {
+        "b1": r_rows[:, :, 0].reshape(-1)[rows] / np.pi,
+        "s2": r_rows[:, :, 1].reshape(-1)[rows],
+        "ya": z.reshape(3, -1)[:, rows],
+        "features": {k: np.repeat(v, 2)[rows] for k, v in merged.items()},
+        "energy": np.asarray(energy),
+        "constant": np.asarray(constant),
+    }
 
 
 # ----------------------------------------------------------------------------- the solve
@@ -280,30 +381,30 @@ def _nnls2(g11, g12, g22, h1, h2):
 
 
 def _albedos(problem: _Problem, shape: Mapping, data: Mapping):
-    """Closed-form kd, ks (3,) for given shape parameters, and the lobe (N,)."""
-    a = data["root_w"] * data["cos_i"]
-    ya = a * data["values"]
-    b1 = a / jnp.pi
+    """Closed-form kd, ks (3,) for given shape parameters, and the lobe basis s2 * lobe."""
+    b1, ya = data["b1"], data["ya"]
     g11 = jnp.sum(b1 * b1)
     h1 = jnp.sum(b1 * ya, axis=-1)
     if problem.form.lobe is None:
-        return _safe_div(jnp.maximum(h1, 0.0), g11), jnp.zeros(3, a.dtype), None
-    lobe = problem.form.lobe(shape, data["features"])
-    b2 = a * lobe
+        return _safe_div(jnp.maximum(h1, 0.0), g11), jnp.zeros(3, b1.dtype), jnp.zeros_like(b1)
+    lobe_fn = problem.form.core if "constant" in data else problem.form.lobe
+    b2 = data["s2"] * lobe_fn(shape, data["features"])
     kd, ks = _nnls2(g11, jnp.sum(b1 * b2), jnp.sum(b2 * b2), h1, jnp.sum(b2 * ya, axis=-1))
-    return kd, ks, lobe
+    return kd, ks, b2
 
 
-def _model_values(problem: _Problem, params: Mapping, data: Mapping, lobe=None) -> jnp.ndarray:
+def _projected_residual(kd, ks, b2, data):
+    return data["ya"] - kd[:, None] * data["b1"] - ks[:, None] * b2
+
+
+def _model_values(problem: _Problem, params: Mapping, data: Mapping) -> jnp.ndarray:
     """Fitted f_r, channel-major (3, N)."""
     form = problem.form
     if form is None:
         return problem.model.eval(params, data["wi"], data["wo"]).T
     value = jnp.broadcast_to((params["kd"] / jnp.pi)[:, None], data["values"].shape)
     if form.lobe is not None:
-        if lobe is None:
-            lobe = form.lobe(params, data["features"])
-        value = value + params["ks"][:, None] * lobe
+        value = value + params["ks"][:, None] * form.lobe(params, data["features"])
     return value
 
 
@@ -317,10 +418,8 @@ def _residual_fn(problem: _Problem):
     if problem.projection:
 
         def residual(u, data):
-            shape = _physical(transforms, u)
-            kd, ks, lobe = _albedos(problem, shape, data)
-            fitted = _model_values(problem, {**shape, "kd": kd, "ks": ks}, data, lobe)
-            return metric_residual("ngan", data["values"], fitted, data["cos_i"], data["root_w"])
+            kd, ks, b2 = _albedos(problem, _physical(transforms, u), data)
+            return _projected_residual(kd, ks, b2, data)
 
     else:
 
@@ -358,17 +457,25 @@ def _solve(u0: dict, data: dict, problem: _Problem) -> dict:
         u, steps, code = u0, jnp.asarray(0), jnp.asarray(0)
     params = _physical(transforms, u)
     if problem.projection:
-        kd, ks, lobe = _albedos(problem, params, data)
+        kd, ks, b2 = _albedos(problem, params, data)
         params = {**params, "kd": kd}
         if "ks" in problem.model.parameter_names:
             params["ks"] = ks
-    fitted = _model_values(problem, params, data)
-    r = metric_residual(problem.metric, data["values"], fitted, data["cos_i"], data["root_w"])
-    rmse, rel = error_measures(data["values"], fitted, data["cos_i"], data["weight"])
+        r = _projected_residual(kd, ks, b2, data)
+        loss = jnp.sum(r * r) + data.get("constant", 0.0)
+        rmse = jnp.sqrt(loss)  # the ngan loss is the mean square of d (see metrics)
+        energy = data["energy"]
+        rel = jnp.where(loss > 0, jnp.sqrt(loss / jnp.where(energy > 0, energy, 1.0)), 0.0)
+        rel = jnp.where((energy > 0) | (loss == 0), rel, jnp.inf)
+    else:
+        fitted = _model_values(problem, params, data)
+        r = metric_residual(problem.metric, data["values"], fitted, data["cos_i"], data["root_w"])
+        loss = jnp.sum(r * r)
+        rmse, rel = error_measures(data["values"], fitted, data["cos_i"], data["weight"])
     return {
         "u": u,
         "params": params,
-        "loss": jnp.sum(r * r),
+        "loss": loss,
         "rmse": rmse,
         "relative_error": rel,
         "steps": steps,
@@ -501,6 +608,7 @@ def fit(
     precision: str = "float64",
     standard_errors: bool = False,
     projection: bool = True,
+    compress: bool = True,
     rtol: float | None = None,
     atol: float | None = None,
     material: str | None = None,
@@ -517,7 +625,9 @@ def fit(
     grazing_cutoff_deg: samples with theta_i or theta_o above it are excluded (90 keeps all).
     restarts: seeded random starts in addition to the data-driven one (best kept).
     precision: "float64" or "float32" for the solve. projection: solve kd, ks in closed form
-    (variable projection) where the model and metric allow it. rtol / atol: solver
+    (variable projection) where the model and metric allow it. compress: under projection,
+    merge samples that share the lobe's features exactly (e.g. MERL cells of equal theta_h
+    for Blinn-Phong). rtol / atol: solver
     tolerances (defaults depend on the precision).
     """
     t_start = time.perf_counter()
@@ -580,9 +690,9 @@ def fit(
     if use_projection and not is_linear(metric):
         stages.append(_Problem(model, metric, solver_config, int(max_steps), False))
 
-    arrays = _prepare(first, wi, wo, values, weight, dtype)
-    if len(stages) > 1 and stages[1].form is None:
-        arrays = _prepare(stages[1], wi, wo, values, weight, dtype)
+    stage_arrays = [
+        _prepare(problem, wi, wo, values, weight, dtype, compress=compress) for problem in stages
+    ]
     base = initial_params(model, wi, wo, values, weight)
     transforms = model_transforms(model)
     rng = np.random.default_rng(seed)
@@ -598,7 +708,7 @@ def fit(
         iterations = 0
         params = {k: np.asarray(v, dtype=np.float64) for k, v in start.items()}
         out = None
-        for problem in stages:
+        for problem, arrays in zip(stages, stage_arrays, strict=True):
             u0 = {
                 k: transforms[k].to_unconstrained(params[k]).astype(dtype)
                 for k in problem.search_names
@@ -624,16 +734,8 @@ def fit(
 
     errors = None
     if standard_errors and status != "failed":
-        se_problem = (
-            stages[-1]
-            if not stages[-1].projection
-            else _Problem(model, metric, solver_config, int(max_steps), False)
-        )
-        se_arrays = (
-            arrays
-            if se_problem.form is not None or "wi" in arrays
-            else _prepare(se_problem, wi, wo, values, weight, dtype)
-        )
+        se_problem = _Problem(model, metric, solver_config, int(max_steps), False)
+        se_arrays = _prepare(se_problem, wi, wo, values, weight, dtype)
         p_in = {k: np.asarray(params[k], dtype=dtype) for k in model.parameter_names}
         se, paid = _run("se", se_problem, p_in, se_arrays, x64)
         compile_s += paid
@@ -663,6 +765,9 @@ def fit(
             "grazing_cutoff_deg": float(grazing_cutoff_deg),
             "precision": precision,
             "projection": use_projection,
+            "solver_rows": int(
+                len(stage_arrays[0]["b1"] if use_projection else stage_arrays[0]["cos_i"])
+            ),
             "seed": int(seed),
             "scene": metadata.get("scene"),
         },

@@ -118,6 +118,25 @@ def test_fit_joint_search_agrees_with_projection():
     close(joint, projected.params, 1e-4)
 
 
+@pytest.mark.parametrize("name", ["blinn-phong", "torrance-sparrow"])
+def test_fit_merging_grid_samples_is_exact(name):
+    from brdf.merl import MERLTable, grid_directions
+
+    wi, wo = grid_directions("centre")
+    with jax.enable_x64(True):
+        p = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in TRUTH[name].items()}
+        values = np.asarray(MODELS[name].eval(p, jnp.asarray(wi), jnp.asarray(wo)))
+    rng = np.random.default_rng(0)
+    values = values * (1 + 0.05 * rng.standard_normal(values.shape))
+    data = MERLTable(np.maximum(values, 0), {"material": "noisy"}).to_samples(stride=4)
+    merged = fit(name, data, restarts=0)
+    full = fit(name, data, restarts=0, compress=False)
+    assert merged.extra["solver_rows"] * 4 < full.extra["solver_rows"]
+    close(merged, full.params, 1e-7)
+    np.testing.assert_allclose([merged.loss, merged.rmse, merged.relative_error],
+                               [full.loss, full.rmse, full.relative_error], rtol=1e-8)  # fmt: skip
+
+
 def test_fit_float32_is_close_to_float64():
     data = scattered("blinn-phong")
     result = fit("blinn-phong", data, precision="float32", restarts=0)
