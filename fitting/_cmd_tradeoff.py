@@ -50,7 +50,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--scattered", type=_ints,
                         help="scattered sample counts (default 1e3,1e4,1e5,1e6)")  # fmt: skip
     parser.add_argument("--max-steps", type=_ints, help="iteration caps (default 1,2,4,8,16,256)")
-    parser.add_argument("--spp", type=_ints, help="fitted-render spp (default 4,16,64)")
+    parser.add_argument(
+        "--spp", type=_ints, help="fitted-render spp (default 4,16,64,256; base 64)"
+    )
     parser.add_argument("--base-stride", type=int, help="grid stride of the base fit (default 2)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--cache-dir", metavar="DIR",

@@ -55,13 +55,13 @@ class Sweep:
     precisions: tuple[str, ...] = ("float64", "float32")
     solvers: tuple[str, ...] = SOLVERS
     max_steps: tuple[int, ...] = (1, 2, 4, 8, 16, 256)
-    spp: tuple[int, ...] = (4, 16, 64)
+    spp: tuple[int, ...] = (4, 16, 64, 256)
     base_stride: int = 2
     base_solver: str = DEFAULT_SOLVER
     base_max_steps: int = 256
-    base_spp: int = 16
+    base_spp: int = 64
     resolution: tuple[int, int] = (64, 64)
-    reference_spp: int = 256
+    reference_spp: int = 1024
     restarts: int = 2
 
 
@@ -163,10 +163,16 @@ def full_table_loss(
         return float(jnp.sum(r * r))
 
 
+STEADY_REPEAT_BELOW_S = 5.0
+"""A fit that compiled and took less than this is repeated once (steady-state time)."""
+
+
 def _steady_fit(model, samples, **options):
-    """fit(), repeated once when the first call compiled, so time_s is steady state."""
+    """fit(), repeated once when the first call compiled and was short, so that time_s is
+    steady state (time_s never includes the compile; the repeat also drops first-run
+    warm-up, which only matters for short fits)."""
     result = fit(model, samples, **options)
-    if result.compile_s > 0:
+    if result.compile_s > 0 and result.time_s < STEADY_REPEAT_BELOW_S:
         compile_s = result.compile_s
         result = fit(model, samples, **options)
         result = replace(result, compile_s=compile_s)
