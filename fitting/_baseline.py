@@ -3,7 +3,7 @@
 `scipy_fit` solves the same problem as ``fit(..., metric="ngan", projection=False)``:
 the same fitted samples (the engine's mask: missing values, below-horizon and beyond the
 grazing cut-off removed, zero weights removed), the same weights, the same unconstrained
-parameterisation (`fitting.transforms`) and the same data-driven start (`fitting.init`).
+parameterisation (`fitting.transforms`, evaluated through the engine's own maps) and the same data-driven start (`fitting.init`).
 The residual is  r = sqrt(w / (3 sum w)) (y - f) cos(theta_i)  per sample and channel, so
 ``sum r^2`` is the engine's "ngan" loss. scipy runs "trf" with its default finite-difference
 ('2-point') Jacobian. The model f_r is written in numpy from the geometric terms of
@@ -56,22 +56,15 @@ def fitted_samples(samples, grazing_cutoff_deg: float = DEFAULT_GRAZING_CUTOFF_D
 # ----------------------------------------------------------------------------- numpy model
 
 
-def _softplus(u: np.ndarray) -> np.ndarray:
-    return np.logaddexp(0.0, u)
-
-
-def _sigmoid(u: np.ndarray) -> np.ndarray:
-    return 0.5 * (1.0 + np.tanh(0.5 * u))
-
-
 def _to_physical(t: Transform, u: np.ndarray) -> np.ndarray:
-    """numpy twin of `Transform.to_physical`."""
-    if t.kind == "softplus":
-        return t.lower + _softplus(u)
-    s = _sigmoid(u)
-    if t.kind == "log-sigmoid":
-        return t.lower * np.exp(math.log(t.upper / t.lower) * s)
-    return t.lower + (t.upper - t.lower) * s
+    """`Transform.to_physical` itself, evaluated in float64 (on at most 3 numbers, so the
+    cost is negligible next to the residual; using the engine's own map keeps the
+    parameterisation identical whatever transform it uses)."""
+    import jax
+    import jax.numpy as jnp
+
+    with jax.enable_x64(True):
+        return np.asarray(t.to_physical(jnp.asarray(u, dtype=jnp.float64)), dtype=np.float64)
 
 
 def _lobe(model_name: str, shape: Mapping[str, np.ndarray], f: Mapping) -> np.ndarray:
