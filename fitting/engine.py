@@ -62,7 +62,9 @@ AGREEMENT_RTOL = 1e-4
 """Starts whose final loss is within this relative distance of the best one 'agree'."""
 
 _DEFAULT_TOLERANCES = {"float64": (1e-8, 1e-12), "float32": (1e-5, 1e-9)}
-_PAD_BUCKETS = 16  # pad the sample count to a multiple of 2**(floor(log2 N)) / 16
+_PAD_BUCKETS = 16
+SEARCH_ROWS = 131072
+"""Problems with more solver rows than this search on a regular subsample first."""  # pad the sample count to a multiple of 2**(floor(log2 N)) / 16
 
 
 @dataclass(frozen=True)
@@ -210,6 +212,10 @@ def _fitted_mask(samples, extra_weights, cutoff_deg: float) -> np.ndarray:
     if extra_weights is not None:
         mask &= extra_weights > 0
     return mask
+
+
+def _rows(arrays: Mapping) -> int:
+    return len(arrays["b1"] if "b1" in arrays else arrays["cos_i"])
 
 
 def _padded_length(n: int) -> int:
@@ -703,12 +709,13 @@ def fit(
         starts = starts[:1]
 
     compile_s = 0.0
-    runs = []
-    for start in starts:
+
+    def run_start(start: Mapping, arrays_per_stage: list) -> tuple:
+        nonlocal compile_s
         iterations = 0
         params = {k: np.asarray(v, dtype=np.float64) for k, v in start.items()}
         out = None
-        for problem, arrays in zip(stages, stage_arrays, strict=True):
+        for problem, arrays in zip(stages, arrays_per_stage, strict=True):
             u0 = {
                 k: transforms[k].to_unconstrained(params[k]).astype(dtype)
                 for k in problem.search_names
@@ -719,15 +726,32 @@ def fit(
             params = {k: np.asarray(v, dtype=np.float64) for k, v in out["params"].items()}
             if int(out["code"]) != int(optx.RESULTS.successful._value):
                 break
-        runs.append((float(out["loss"]), iterations, params, out))
+        return float(out["loss"]), iterations, params, out
 
+    # Large problems that could not be merged: every start searches a regular subsample,
+    # then the best one is polished on all samples.
+    search_arrays, thinning = stage_arrays, 1
+    if _rows(stage_arrays[0]) > SEARCH_ROWS:
+        thinning = math.ceil(n_fit / SEARCH_ROWS)
+        sub = slice(None, None, thinning)
+        search_arrays = [
+            _prepare(problem, wi[sub], wo[sub], values[sub], weight[sub], dtype, compress=compress)
+            for problem in stages
+        ]
+    runs = [run_start(start, search_arrays) for start in starts]
     finite_runs = [r for r in runs if math.isfinite(r[0])]
     best = min(finite_runs, key=lambda r: r[0]) if finite_runs else runs[0]
-    loss, iterations, params, out = best
     # Agreement floor: losses this small relative to the data's own energy are rounding.
     energy = float(np.sum(weight[:, None] * (values * wi[:, 2:3]) ** 2) / (3.0 * weight.sum()))
     floor = (1e-12 if x64 else 1e-6) * energy
-    agreed = sum(1 for r in finite_runs if abs(r[0] - loss) <= AGREEMENT_RTOL * abs(loss) + floor)
+    agreed = sum(
+        1 for r in finite_runs if abs(r[0] - best[0]) <= AGREEMENT_RTOL * abs(best[0]) + floor
+    )
+    if thinning > 1 and finite_runs:
+        search_iterations = best[1]
+        best = run_start(best[2], stage_arrays)
+        best = (best[0], best[1] + search_iterations, best[2], best[3])
+    loss, iterations, params, out = best
     status, message = _status(int(out["code"]), params, loss, model, int(max_steps))
     if len(stages) > 1 and status == "converged":
         message += f" (started from the variable-projection ngan fit, then {metric})"
@@ -765,9 +789,8 @@ def fit(
             "grazing_cutoff_deg": float(grazing_cutoff_deg),
             "precision": precision,
             "projection": use_projection,
-            "solver_rows": int(
-                len(stage_arrays[0]["b1"] if use_projection else stage_arrays[0]["cos_i"])
-            ),
+            "solver_rows": _rows(stage_arrays[0]),
+            "search_thinning": thinning,
             "seed": int(seed),
             "scene": metadata.get("scene"),
         },

@@ -1,15 +1,17 @@
 """Smooth maps between unconstrained fitting variables u and physical parameters.
 
 They live only inside the fitting code; results are always reported in physical units.
-Chosen from a parameter's documented range:
+Chosen from a parameter's documented range, with s(u) = (1 + sin u) / 2 in [0, 1]:
 
 - [lower, inf)             value = lower + softplus(u)                      (kd, ks)
 - [lower, upper], ratio upper/lower > 1e3, lower > 0:
-                           value = lower * (upper/lower) ** sigmoid(u)      (exponent in [1, 1e6])
-- [lower, upper] otherwise value = lower + (upper - lower) * sigmoid(u)      (roughness, f0)
+                           value = lower * (upper/lower) ** s(u)            (exponent in [1, 1e6])
+- [lower, upper] otherwise value = lower + (upper - lower) * s(u)           (roughness, f0)
 
-The open end of roughness (0, 1] is reached only in the limit u -> -inf, so a fit never
-produces roughness 0.
+The sine map (as in MINUIT) reaches both ends at finite u with zero slope, so a fit whose
+optimum lies on a bound (f0 = 1 for a metal, say) converges there instead of drifting
+towards u = infinity. An open lower end (roughness in (0, 1]) is replaced by
+MIN_OPEN_LOWER = 1e-4, far below what a MERL table resolves.
 """
 
 from __future__ import annotations
@@ -23,13 +25,12 @@ import numpy as np
 
 from brdf import BRDFModel, Parameter
 
-# Inverse maps clip into the open interval by this fraction of the range (float64 init only).
-_EDGE = 1e-9
+MIN_OPEN_LOWER = 1e-4
 
 
 @dataclass(frozen=True)
 class Transform:
-    """The transform of one parameter: `kind` is "softplus", "log-sigmoid" or "sigmoid"."""
+    """The transform of one parameter: `kind` is "softplus", "log-sine" or "sine"."""
 
     name: str
     kind: str
@@ -39,23 +40,23 @@ class Transform:
     def to_physical(self, u: jnp.ndarray) -> jnp.ndarray:
         if self.kind == "softplus":
             return self.lower + jax.nn.softplus(u)
-        s = jax.nn.sigmoid(u)
-        if self.kind == "log-sigmoid":
+        s = 0.5 * (1.0 + jnp.sin(u))
+        if self.kind == "log-sine":
             return self.lower * jnp.exp(math.log(self.upper / self.lower) * s)
         return self.lower + (self.upper - self.lower) * s
 
     def to_unconstrained(self, value: np.ndarray) -> np.ndarray:
-        """Inverse map in float64 numpy; values at or beyond the range edges are clipped inside."""
+        """Inverse map in float64 numpy (u in [-pi/2, pi/2]); values beyond the range are
+        clipped to it."""
         v = np.asarray(value, dtype=np.float64)
         if self.kind == "softplus":
             x = np.maximum(v - self.lower, 1e-12)
             return x + np.log(-np.expm1(-x))
-        if self.kind == "log-sigmoid":
+        if self.kind == "log-sine":
             s = np.log(np.maximum(v, self.lower) / self.lower) / math.log(self.upper / self.lower)
         else:
             s = (v - self.lower) / (self.upper - self.lower)
-        s = np.clip(s, _EDGE, 1.0 - _EDGE)
-        return np.log(s) - np.log1p(-s)
+        return np.arcsin(np.clip(2.0 * s - 1.0, -1.0, 1.0))
 
 
 def transform_for(parameter: Parameter) -> Transform:
@@ -63,9 +64,11 @@ def transform_for(parameter: Parameter) -> Transform:
     lower, upper = float(parameter.lower), float(parameter.upper)
     if math.isinf(upper):
         return Transform(parameter.name, "softplus", lower, upper)
+    if parameter.lower_open:
+        lower = max(lower, MIN_OPEN_LOWER * (upper - lower))
     if lower > 0 and upper / lower > 1e3:
-        return Transform(parameter.name, "log-sigmoid", lower, upper)
-    return Transform(parameter.name, "sigmoid", lower, upper)
+        return Transform(parameter.name, "log-sine", lower, upper)
+    return Transform(parameter.name, "sine", lower, upper)
 
 
 def model_transforms(model: BRDFModel) -> dict[str, Transform]:

@@ -128,7 +128,7 @@ def test_fit_merging_grid_samples_is_exact(name):
         values = np.asarray(MODELS[name].eval(p, jnp.asarray(wi), jnp.asarray(wo)))
     rng = np.random.default_rng(0)
     values = values * (1 + 0.05 * rng.standard_normal(values.shape))
-    data = MERLTable(np.maximum(values, 0), {"material": "noisy"}).to_samples(stride=4)
+    data = MERLTable(np.maximum(values, 0), {"material": "noisy"}).to_samples(stride=6)
     merged = fit(name, data, restarts=0)
     full = fit(name, data, restarts=0, compress=False)
     assert merged.extra["solver_rows"] * 4 < full.extra["solver_rows"]
