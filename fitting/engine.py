@@ -63,7 +63,7 @@ AGREEMENT_RTOL = 1e-4
 
 _DEFAULT_TOLERANCES = {"float64": (1e-8, 1e-12), "float32": (1e-5, 1e-9)}
 _PAD_BUCKETS = 16
-SEARCH_ROWS = 131072
+SEARCH_ROWS = 32768
 """Problems with more solver rows than this search on a regular subsample first."""  # pad the sample count to a multiple of 2**(floor(log2 N)) / 16
 
 
@@ -587,7 +587,7 @@ def _status(code: int, params: Mapping, loss: float, model: BRDFModel, max_steps
     for p in model.parameters:
         v = np.asarray(params[p.name])
         if not p.colour and not math.isinf(p.upper) and v >= p.upper * (1 - 1e-3):
-            notes.append(f"{p.name} at its upper limit {p.upper:g} (the data do not resolve it)")
+            notes.append(f"{p.name} at its upper limit {p.upper:g} (the optimum is on the bound)")
         if p.name in ("roughness",) and v <= 1e-3:
             notes.append(f"{p.name}={float(v):.3g} at the narrow end (the data do not resolve it)")
     if "ks" in params and np.all(np.asarray(params["ks"]) == 0):
