@@ -10,6 +10,7 @@ from brdf.errors import InvalidParameterError
 
 from .engine import DEFAULT_MAX_STEPS, DEFAULT_RESTARTS, enable_compilation_cache, fit_many
 from .metrics import DEFAULT_GRAZING_CUTOFF_DEG, METRICS
+from .selection import DEFAULT_TOLERANCE
 from .solvers import DEFAULT_SOLVER, SOLVERS
 from .tables import params_markdown, write_tables
 
@@ -46,7 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--select", action="store_true",
                         help="with --scene: pick the cheapest model meeting --tolerance")  # fmt: skip
     parser.add_argument(
-        "--tolerance", default="35dB", help="in-scene PSNR (35dB) or rel. L2 (0.05)"
+        "--tolerance",
+        default=DEFAULT_TOLERANCE,
+        help="in-scene relative L2 (default 0.1) or PSNR (e.g. 35dB)",
     )
     parser.add_argument("--channels", default="rgb", help="rgb, or auto (say if grey suffices)")
     parser.set_defaults(func=run)

@@ -2,16 +2,19 @@
 
 Scene weights
 -------------
-A scene's usage (`scenes.usage.SceneUsage`: image contribution of each MERL cell, summing to
-1) is turned into a density per unit direction-pair measure, ``usage / cell_weights`` (for a
-sample standing for a block of cells, as `MERLTable.to_samples(stride=k)` makes them: the
-block's usage over the block's measure; for scattered samples: the density of the nearest
-cell). The extra weight of a sample is ``density / max(density) + floor`` with
-``floor = USAGE_FLOOR = 1e-3``: cells the scene never uses keep a thousandth of the weight of
-the most used ones, so the fit there stays sane. The engine multiplies these extra weights
-into the metric's own weights (solid angle, cos(theta_i)). Because the weights already say
-which directions matter, scene-aware fits keep grazing samples (``grazing_cutoff_deg`` 90 by
-default instead of the global fit's 80).
+A scene's usage (`scenes.usage.SceneUsage`) is turned into a density per unit direction-pair
+measure, ``grid / cell_weights`` (for a sample standing for a block of cells, as
+`MERLTable.to_samples(stride=k)` makes them: the block's sum over the block's measure; for
+scattered samples: the density of the nearest cell). The extra weight of a sample is
+``density * (2 pi)^2 + floor`` with ``floor = USAGE_FLOOR = 1e-3``: the density is relative to
+a uniform use of the whole hemisphere pair, so cells the scene never uses keep a thousandth of
+a uniform weight and the fit there stays sane. (Normalising by the maximum instead lets a few
+tiny highlight cells set the scale, and the floor then swamps the rest.) By default the grid
+is `SceneUsage.error_weights` (pixel coverage x (radiance / pdf)^2, the squared image error
+per unit f_r error); ``weighting="usage"`` uses the contribution grid. The engine multiplies
+these extra weights into the metric's own weights (solid angle, cos(theta_i)). Because the
+weights already say which directions matter, scene-aware fits keep grazing samples
+(``grazing_cutoff_deg`` 90 by default instead of the global fit's 80).
 
 Model selection
 ---------------
@@ -23,6 +26,11 @@ fit are rendered in the scene with the same seed, spp and resolution, and the fi
 whose image error meets the tolerance (PSNR >= T dB, or relative L2 <= T) is chosen; the
 reason every cheaper model was rejected is recorded. If none meets it, the model with the
 lowest error is returned with ``met = False``.
+
+The default tolerance is a relative L2 of 0.1 (`DEFAULT_TOLERANCE`). A PSNR tolerance is
+accepted, but PSNR (peak = the reference's brightest pixel) forgives a missed small, very
+bright highlight: chrome rendered as Lambert in the three-lights scene scores 36 dB at
+64x64 while its relative L2 is 1.0 (measured), so "35dB" would pick Lambert for chrome.
 
 Channels (``channels="auto"``)
 ------------------------------
@@ -54,7 +62,9 @@ from brdf.samples import HEMISPHERE_PAIR_MEASURE, Samples
 from .engine import FitResult, fit
 
 USAGE_FLOOR = 1e-3
-"""Extra weight of unused cells, relative to the most used one (see the module docstring)."""
+"""Extra weight of unused cells, relative to a uniform use (see the module docstring)."""
+DEFAULT_TOLERANCE = "0.1"
+"""Default in-scene tolerance: relative L2 <= 0.1 (see the module docstring for why not PSNR)."""
 SCENE_GRAZING_CUTOFF_DEG = 90.0
 DEFAULT_CHANNEL_TOLERANCE = 0.03
 DEFAULT_SELECT_SPP = 16
@@ -644,7 +654,7 @@ def scene_study(
     seed: int = 0,
     select_materials: Sequence[str] = ("white-diffuse", "chrome"),
     select_scenes: Sequence[str] | None = None,
-    tolerance: str | float = "35dB",
+    tolerance: str | float = DEFAULT_TOLERANCE,
     usage_options: Mapping | None = None,
     weighting: str = "error",
     floor: float = USAGE_FLOOR,

@@ -7,6 +7,7 @@ import pytest
 
 from brdf.errors import InvalidParameterError
 from fitting.selection import (
+    DEFAULT_TOLERANCE,
     USAGE_FLOOR,
     fit_for_scene,
     parse_tolerance,
@@ -83,6 +84,19 @@ def test_select_model_highlight_rejects_lambert(three_lights):
     lambert = sel.candidates[0]
     assert lambert.model == "lambert" and not lambert.accepted
     assert "PSNR" in lambert.reason and "< 30 dB" in lambert.reason
+
+
+@pytest.mark.parametrize("scene", ["grazing", "lowpoly-smooth"])
+def test_select_model_default_tolerance_rejects_lambert_for_chrome(scene):
+    """Scenes where chrome's highlight covers few pixels: PSNR alone would accept Lambert."""
+    usage = compute_usage(scene, **SMALL_USAGE)
+    sel = select_model(
+        "chrome", usage, DEFAULT_TOLERANCE, models=["lambert"], costs={"lambert": 1.0},
+        stride=STRIDE, restarts=0, **RENDER,
+    )  # fmt: skip
+    (lambert,) = sel.candidates
+    assert not lambert.accepted and not sel.met
+    assert lambert.errors["relative_l2"] > 0.5
 
 
 def test_select_model_channels_auto(three_lights):
