@@ -51,9 +51,9 @@ DEFAULT_MATERIALS: tuple[str, ...] = (
 """One catalog material per family: metal, near-mirror, plastic, clear-coated paint, fabric,
 diffuse."""
 DEFAULT_SCENES: tuple[str, ...] = ("three-lights", "grazing")
-DEFAULT_STRIDE = 2
-DEFAULT_SPP = 16
-DEFAULT_RESOLUTION = (128, 128)
+DEFAULT_STRIDE = 1
+DEFAULT_SPP = 64
+DEFAULT_RESOLUTION = (192, 192)
 LOBE_SCALES = ("linear", "log", "both")
 STAGES = ("synthesis", "fit", "plots", "render")
 TIE_RTOL = 0.01
@@ -717,8 +717,14 @@ def _document(
         Paragraph(
             f"Materials: {', '.join(m.material for m in materials)}. Models: "
             f"{', '.join(settings['models'])}. Metric: {metric}. Data: the MERL grid "
-            f"(90 x 90 x 180 cells, bin position {settings['bin_position']}), one cell in "
-            f"{settings['stride']} per axis fitted (stride {settings['stride']}). Renders: "
+            f"(90 x 90 x 180 cells, bin position {settings['bin_position']}), "
+            + (
+                "every cell fitted (full grid). "
+                if settings["stride"] == 1
+                else f"one cell in {settings['stride']} per axis fitted "
+                f"(stride {settings['stride']}). "
+            )
+            + f"Renders: "
             f"{', '.join(scenes) or 'none'} at {settings['resolution'][0]}x"
             f"{settings['resolution'][1]} pixels, {settings['spp']} spp. Seed {settings['seed']}."
         ),
