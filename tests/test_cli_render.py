@@ -14,6 +14,8 @@ TINY = ["--spp", "2", "--resolution", "24x20", "--seed", "3", "--quiet"]
 
 
 def write_params(path, material):
+    """A params.json as `brdf-fit fit` writes it (the contract's required keys)."""
+    fit_keys = {"metric": "ngan", "loss": 0.0, "rmse": 0.0, "iterations": 1, "time_s": 0.1}
     records = [
         {"material": material, "model": "lambert", "params": {"kd": [0.5, 0.5, 0.5]}},
         {
@@ -22,6 +24,7 @@ def write_params(path, material):
             "params": {"kd": [0.5, 0.1, 0.1], "ks": [0.2] * 3, "exponent": 30.0},
         },
     ]
+    records = [{**r, **fit_keys, "status": "converged"} for r in records]
     path.write_text(json.dumps(records, sort_keys=True))
     return path
 
