@@ -39,6 +39,8 @@ have_llvm() {
        /usr/lib/*-linux-gnu/libLLVM.so.1[6-9]* /usr/lib/*-linux-gnu/libLLVM.so.2[0-9]* >/dev/null 2>&1
 }
 have_llvm || apt_install libllvm19
+# Mitsuba's wheel links libatomic, which a minimal Debian may lack.
+ls /usr/lib/*-linux-gnu/libatomic.so.1 /lib/*-linux-gnu/libatomic.so.1 >/dev/null 2>&1 || apt_install libatomic1
 
 # Virtual environment with the package installed; reinstalled only when pyproject.toml changes.
 [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
