@@ -32,15 +32,18 @@ if [ ! -x .venv/bin/python ] && ! "$PYTHON" -c 'import ensurepip, venv' >/dev/nu
     apt_install python3.11-venv
 fi
 
+# True when any of the glob patterns matches an existing file.
+any_file() { local p; for p in "$@"; do compgen -G "$p" >/dev/null && return 0; done; return 1; }
+
 # Dr.Jit's LLVM backend (Mitsuba's CPU variants) needs libLLVM >= 16; Debian 12 ships 14/15.
 have_llvm() {
     [ -n "${DRJIT_LIBLLVM_PATH:-}" ] && [ -f "$DRJIT_LIBLLVM_PATH" ] && return 0
-    ls /usr/lib/*-linux-gnu/libLLVM-1[6-9]*.so* /usr/lib/*-linux-gnu/libLLVM-2[0-9]*.so* \
-       /usr/lib/*-linux-gnu/libLLVM.so.1[6-9]* /usr/lib/*-linux-gnu/libLLVM.so.2[0-9]* >/dev/null 2>&1
+    any_file '/usr/lib/*-linux-gnu/libLLVM-1[6-9]*.so*' '/usr/lib/*-linux-gnu/libLLVM-[2-9][0-9]*.so*' \
+        '/usr/lib/*-linux-gnu/libLLVM.so.1[6-9]*' '/usr/lib/*-linux-gnu/libLLVM.so.[2-9][0-9]*'
 }
 have_llvm || apt_install libllvm19
 # Mitsuba's wheel links libatomic, which a minimal Debian may lack.
-ls /usr/lib/*-linux-gnu/libatomic.so.1 /lib/*-linux-gnu/libatomic.so.1 >/dev/null 2>&1 || apt_install libatomic1
+any_file '/usr/lib/*-linux-gnu/libatomic.so.1' '/lib/*-linux-gnu/libatomic.so.1' || apt_install libatomic1
 
 # Virtual environment with the package installed; reinstalled only when pyproject.toml changes.
 [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
