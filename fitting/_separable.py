@@ -69,14 +69,23 @@ def _phong_lobe(shape: Mapping[str, jnp.ndarray], f: Features) -> jnp.ndarray:
     return (n + 2.0) / (2.0 * jnp.pi) * _power_lobe(f["log_x"], f["positive"], n)
 
 
-def _half_vectors(wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
+def _half_terms(wi: np.ndarray, wo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(cos theta_h, wo . h) of the half vector h = (wi + wo) / |wi + wo| (+z where
+    wi + wo = 0)."""
     h = wi + wo
-    norm = np.linalg.norm(h, axis=-1, keepdims=True)
-    return np.where(norm > 0, h / np.where(norm > 0, norm, 1.0), np.array([0.0, 0.0, 1.0]))
+    norm2 = np.einsum("ij,ij->i", h, h)
+    ok = norm2 > 0
+    inv_norm = np.where(ok, 1.0 / np.sqrt(np.where(ok, norm2, 1.0)), 0.0)
+    cos_h = np.where(ok, h[:, 2] * inv_norm, 1.0)
+    wo_h = np.where(ok, np.einsum("ij,ij->i", wo, h) * inv_norm, wo[:, 2])
+    return cos_h, wo_h
 
 
 def _blinn_features(wi: np.ndarray, wo: np.ndarray) -> dict[str, np.ndarray]:
-    log_x, positive = _safe_log_positive(_half_vectors(wi, wo)[:, 2])
+    h = wi + wo
+    norm2 = np.einsum("ij,ij->i", h, h)
+    cos_h = np.where(norm2 > 0, h[:, 2] / np.sqrt(np.where(norm2 > 0, norm2, 1.0)), 1.0)
+    log_x, positive = _safe_log_positive(cos_h)
     return {"log_x": log_x, "positive": positive}
 
 
@@ -86,11 +95,10 @@ def _blinn_lobe(shape: Mapping[str, jnp.ndarray], f: Features) -> jnp.ndarray:
 
 
 def _torrance_features(wi: np.ndarray, wo: np.ndarray) -> dict[str, np.ndarray]:
-    h = _half_vectors(wi, wo)
-    cos_h = h[:, 2]
+    cos_h, wo_h = _half_terms(wi, wo)
     cos_i = np.maximum(wi[:, 2], COS_FLOOR)
     cos_o = np.maximum(wo[:, 2], COS_FLOOR)
-    wo_h = np.maximum(np.sum(wo * h, axis=-1), COS_FLOOR)
+    wo_h = np.maximum(wo_h, COS_FLOOR)
     c = np.maximum(cos_h, 0.0)
     g = np.minimum(1.0, np.minimum(2.0 * c * cos_o / wo_h, 2.0 * c * cos_i / wo_h))
     cf = np.maximum(cos_h, COS_FLOOR)

@@ -11,7 +11,8 @@ From the fitted samples alone (no randomness):
    exponent; -tan^2(theta_h) (Torrance-Sparrow), slope = 1/roughness^2;
 4. ks from P and the lobe's peak value at that shape.
 Values are clipped into safe ranges; a flat (lobe-free) data set gets a broad lobe and a
-small ks.
+small ks. Data sets larger than INIT_SAMPLES are read through a regular subsample (every
+k-th sample), which leaves the start's quality unchanged and its cost bounded.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ import numpy as np
 from brdf import BRDFModel
 
 _SMALL_ALBEDO = 1e-3
+INIT_SAMPLES = 65536
+"""At most about this many samples (a regular subsample) enter the start."""
 
 
 def _weighted_median(x: np.ndarray, w: np.ndarray) -> float:
@@ -36,6 +39,9 @@ def initial_params(
 ) -> dict[str, np.ndarray]:
     """Starting physical parameters (float64 numpy) for `model` on the fitted samples."""
     names = set(model.parameter_names)
+    if len(values) > INIT_SAMPLES:
+        every = slice(None, None, -(-len(values) // INIT_SAMPLES))
+        wi, wo, values, weights = wi[every], wo[every], values[every], weights[every]
     h = wi + wo
     h /= np.linalg.norm(h, axis=-1, keepdims=True)
     cos_h = np.clip(h[:, 2], 1e-12, 1.0)
