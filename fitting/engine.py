@@ -29,7 +29,7 @@ import math
 import os
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -64,7 +64,13 @@ AGREEMENT_RTOL = 1e-4
 _DEFAULT_TOLERANCES = {"float64": (1e-8, 1e-12), "float32": (1e-5, 1e-9)}
 _PAD_BUCKETS = 16
 SEARCH_ROWS = 32768
-"""Problems with more solver rows than this search on a regular subsample first."""  # pad the sample count to a multiple of 2**(floor(log2 N)) / 16
+"""Problems with more solver rows than this search on a regular subsample first."""
+PROBE_STEPS = 32
+"""Each search first runs at most this many steps; if it has not converged by then and a
+bounded parameter sits at its bound, the active-set step below takes over."""
+BOUND_WINDOW = 0.25
+"""A bounded parameter is a candidate for the active set when its position s in [0, 1]
+along the transform's range (see `transforms`) is within this distance of 0 or 1."""
 
 
 @dataclass(frozen=True)
@@ -172,6 +178,8 @@ class _Problem:
     solver: SolverConfig
     max_steps: int
     projection: bool
+    fixed: tuple[str, ...] = ()
+    """Parameters held at the values in the data's "fixed" mapping (active bounds)."""
 
     @property
     def form(self) -> SeparableForm | None:
@@ -180,9 +188,8 @@ class _Problem:
     @property
     def search_names(self) -> tuple[str, ...]:
         """Names of the parameters the nonlinear solver searches."""
-        if self.projection:
-            return self.form.shape_names
-        return self.model.parameter_names
+        names = self.form.shape_names if self.projection else self.model.parameter_names
+        return tuple(k for k in names if k not in self.fixed)
 
 
 def _load(data, *, bin_position: str, stride: int, seed: int) -> tuple[str | None, Any]:
@@ -292,19 +299,46 @@ def _cast(arrays: dict, dtype) -> dict:
     return jax.tree_util.tree_map(cast, arrays)
 
 
-def _group_ids(keys: np.ndarray) -> tuple[np.ndarray, int]:
-    """Group index per row of float64 `keys` (N, k), equal up to a relative 2**-40."""
-    bits = np.ascontiguousarray(keys, dtype=np.float64).view(np.int64) >> 12
-    if bits.shape[1] == 1:
-        _, inverse = np.unique(bits[:, 0], return_inverse=True)
-    else:
-        order = np.lexsort(bits.T[::-1])
-        ordered = bits[order]
-        starts = np.concatenate([[True], np.any(ordered[1:] != ordered[:-1], axis=1)])
-        inverse = np.empty(len(bits), dtype=np.int64)
-        inverse[order] = np.cumsum(starts) - 1
-    inverse = inverse.reshape(-1)
-    return inverse, int(inverse.max()) + 1
+_HASH_BITS = 20
+_HASH_MULTIPLIERS = (0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9)
+
+
+def _group_ids(keys: np.ndarray, limit: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """Group index per row of float64 `keys` (N, k <= 3), rows equal up to a relative
+    2**-40 (the keys' 40 leading mantissa bits) sharing a group, and one row of each group;
+    None as soon as there are more than `limit` groups.
+
+    Exact, in O(N): rows are hashed into a table; a row whose key equals its slot owner's
+    joins that slot's group, and the few rows whose key lost a collision are grouped by
+    sorting.
+    """
+    bits = np.ascontiguousarray(keys, dtype=np.float64).view(np.uint64) >> np.uint64(12)
+    n = len(bits)
+    mixed = np.zeros(n, dtype=np.uint64)
+    for column, multiplier in zip(bits.T, _HASH_MULTIPLIERS, strict=False):
+        mixed ^= column * np.uint64(multiplier)
+        mixed ^= mixed >> np.uint64(31)
+    slot = (mixed * np.uint64(_HASH_MULTIPLIERS[0]) >> np.uint64(64 - _HASH_BITS)).astype(np.intp)
+    owner = np.empty(2**_HASH_BITS, dtype=np.intp)
+    owner[slot] = np.arange(n)
+    rep = owner[slot]
+    same = np.all(bits[rep] == bits, axis=1)
+    used = np.zeros(2**_HASH_BITS, dtype=bool)
+    used[slot[same]] = True
+    remap = np.cumsum(used) - 1
+    hashed = int(remap[-1]) + 1
+    if hashed > limit:
+        return None
+    group = remap[slot]
+    first = owner[np.flatnonzero(used)]
+    if not same.all():
+        rest = np.flatnonzero(~same)
+        _, index, inverse = np.unique(bits[rest], axis=0, return_index=True, return_inverse=True)
+        if hashed + len(index) > limit:
+            return None
+        group[rest] = hashed + inverse.reshape(-1)
+        first = np.concatenate([first, rest[index]])
+    return group, first
 
 
 def _compress(form: SeparableForm, features: Mapping, a, ya, energy: float) -> dict | None:
@@ -317,24 +351,27 @@ def _compress(form: SeparableForm, features: Mapping, a, ya, energy: float) -> d
     Gauss-Newton matrix exactly. Returns None unless merging shrinks the data 4 times.
     """
     keys = np.stack([np.asarray(features[k], dtype=np.float64) for k in form.group_features], 1)
-    group, m = _group_ids(keys)
-    if 2 * m > len(a) / 4:
+    grouped = _group_ids(keys, limit=len(a) // 8)
+    if grouped is None:
         return None
-    scale = np.ones_like(a)
-    if form.log_scale is not None:
-        log_scale = features[form.log_scale]
-        finite = np.isfinite(log_scale)
-        scale = np.where(finite, np.exp(np.where(finite, log_scale, 0.0)), 0.0)
-    u1, u2 = a, a * scale
+    group, first = grouped
+    m = len(first)
 
     def total(x):
         return np.bincount(group, weights=x, minlength=m)
 
     gram = np.empty((m, 2, 2))
-    gram[:, 0, 0] = total(u1 * u1)
-    gram[:, 0, 1] = gram[:, 1, 0] = total(u1 * u2)
-    gram[:, 1, 1] = total(u2 * u2)
-    h = np.stack([np.stack([total(u1 * t), total(u2 * t)], -1) for t in ya])  # (3, m, 2)
+    if form.log_scale is None:  # u2 = u1: every sum over u2 repeats one over u1
+        gram[:] = total(a * a)[:, None, None]
+        h = np.stack([total(a * t) for t in ya])[:, :, None].repeat(2, axis=2)  # (3, m, 2)
+    else:
+        log_scale = features[form.log_scale]
+        finite = np.isfinite(log_scale)
+        u2 = a * np.where(finite, np.exp(np.where(finite, log_scale, 0.0)), 0.0)
+        gram[:, 0, 0] = total(a * a)
+        gram[:, 0, 1] = gram[:, 1, 0] = total(a * u2)
+        gram[:, 1, 1] = total(u2 * u2)
+        h = np.stack([np.stack([total(a * t), total(u2 * t)], -1) for t in ya])  # (3, m, 2)
     lam, vec = np.linalg.eigh(gram)  # vec[:, :, i] is the eigenvector of lam[:, i]
     keep = lam > 1e-13 * np.maximum(lam.max(axis=1, keepdims=True), 1e-300)
     root = np.sqrt(np.where(keep, lam, 0.0))
@@ -342,11 +379,8 @@ def _compress(form: SeparableForm, features: Mapping, a, ya, energy: float) -> d
     proj = np.einsum("mji,cmj->cmi", vec, h)  # V^T h
     z = np.where(keep, proj / np.where(keep, root, 1.0), 0.0)  # (3, m, 2)
     rows = keep.reshape(-1)
-    counts = np.bincount(group, minlength=m)
-    merged = {k: total(np.asarray(features[k], dtype=np.float64)) / counts
-              for k in form.group_features}  # fmt: skip
+    merged = {k: np.asarray(features[k])[first] for k in form.group_features}
     if "positive" in merged:
-        merged["positive"] = merged["positive"] > 0.5
         merged["log_x"] = np.where(merged["positive"], merged["log_x"], 0.0)
     constant = max(energy - float(np.sum(z * z)), 0.0)
     return {
@@ -414,8 +448,9 @@ def _model_values(problem: _Problem, params: Mapping, data: Mapping) -> jnp.ndar
     return value
 
 
-def _physical(transforms: Mapping[str, Transform], u: Mapping) -> dict:
-    return {k: transforms[k].to_physical(v) for k, v in u.items()}
+def _physical(transforms: Mapping[str, Transform], u: Mapping, data: Mapping) -> dict:
+    """Physical parameters of the searched `u`, plus those held fixed in `data`."""
+    return {**{k: transforms[k].to_physical(v) for k, v in u.items()}, **data.get("fixed", {})}
 
 
 def _residual_fn(problem: _Problem):
@@ -424,13 +459,13 @@ def _residual_fn(problem: _Problem):
     if problem.projection:
 
         def residual(u, data):
-            kd, ks, b2 = _albedos(problem, _physical(transforms, u), data)
+            kd, ks, b2 = _albedos(problem, _physical(transforms, u, data), data)
             return _projected_residual(kd, ks, b2, data)
 
     else:
 
         def residual(u, data):
-            params = _physical(transforms, u)
+            params = _physical(transforms, u, data)
             fitted = _model_values(problem, params, data)
             return metric_residual(
                 problem.metric, data["values"], fitted, data["cos_i"], data["root_w"]
@@ -461,7 +496,15 @@ def _solve(u0: dict, data: dict, problem: _Problem) -> dict:
         code = sol.result._value
     else:
         u, steps, code = u0, jnp.asarray(0), jnp.asarray(0)
-    params = _physical(transforms, u)
+    bound_gradient = {}
+    if problem.fixed:  # d loss / d (each held parameter), for the KKT check
+
+        def loss_of_fixed(values):
+            r = residual(u, {**data, "fixed": values})
+            return jnp.sum(r * r)
+
+        bound_gradient = jax.grad(loss_of_fixed)(data["fixed"])
+    params = _physical(transforms, u, data)
     if problem.projection:
         kd, ks, b2 = _albedos(problem, params, data)
         params = {**params, "kd": kd}
@@ -486,6 +529,7 @@ def _solve(u0: dict, data: dict, problem: _Problem) -> dict:
         "relative_error": rel,
         "steps": steps,
         "code": code,
+        "bound_gradient": bound_gradient,
     }
 
 
@@ -546,6 +590,83 @@ def _run(kind: str, problem: _Problem, a, b, x64: bool):
     return jax.device_get(out), paid
 
 
+_SUCCESS = int(optx.RESULTS.successful._value)
+
+
+def _near_bounds(problem: _Problem, out: Mapping, transforms: Mapping) -> dict[str, tuple]:
+    """Searched bounded parameters near (within BOUND_WINDOW of) an end of their range:
+    name -> (bound value, +1 for the upper end or -1 for the lower end, distance in s)."""
+    found = {}
+    for name in problem.search_names:
+        t = transforms[name]
+        u = np.asarray(out["u"][name], dtype=np.float64)
+        if t.kind == "softplus" or u.ndim:
+            continue
+        s = 0.5 * (1.0 + math.sin(float(u)))
+        if s >= 1.0 - BOUND_WINDOW:
+            found[name] = (t.upper, 1, 1.0 - s)
+        elif s <= BOUND_WINDOW:
+            found[name] = (t.lower, -1, s)
+    return found
+
+
+def _search(problem: _Problem, u0: dict, arrays: dict, transforms: Mapping, dtype, run) -> dict:
+    """One start's search for `problem`, with an active-set step for bound optima.
+
+    The search runs at most PROBE_STEPS steps, then (unless converged) the rest of
+    max_steps. (Through the sine transforms a bound optimum has a vanishing Jacobian
+    column, so Gauss-Newton-type searches creep towards it.) Whenever a phase ends
+    unconverged with bounded parameters near their bounds, those are held at the bounds and
+    the others re-solved; the held solution is accepted when that solve converges, the loss
+    gradient at each held bound points out of the range (the KKT condition of the bounded
+    problem) and the loss is no higher than the free search's. It is then a converged
+    optimum of the bounded problem, reported with the held names; otherwise the free
+    search goes on.
+    """
+    probe_steps = min(PROBE_STEPS, problem.max_steps)
+    phases = [replace(problem, max_steps=probe_steps)]
+    if problem.max_steps > probe_steps:
+        phases.append(replace(problem, max_steps=problem.max_steps - probe_steps))
+    steps, u, out = 0, u0, None
+    for phase in phases:
+        out = run(phase, u, arrays)
+        steps += int(out["steps"])
+        u = out["u"]
+        if int(out["code"]) == _SUCCESS:
+            break
+        near = _near_bounds(problem, out, transforms)
+        order = sorted(near, key=lambda k: near[k][2])  # closest to its bound first
+        for count in range(1, len(order) + 1):
+            bounds = {k: near[k][:2] for k in order[:count]}
+            held = _held_search(problem, bounds, u, arrays, dtype, run)
+            if held is None:
+                continue
+            gradient = {k: float(g) for k, g in held["bound_gradient"].items()}
+            outward = all(side * -gradient[k] >= 0 for k, (_, side) in bounds.items())
+            no_worse = float(held["loss"]) <= float(out["loss"]) * (1 + 1e-6) + 1e-300
+            if int(held["code"]) == _SUCCESS and outward and no_worse:
+                notes = {
+                    k: f"{k} held at its {'upper' if side > 0 else 'lower'} bound {v:g} "
+                    f"(active bound: d loss / d {k} = {gradient[k]:.3g} points out of the range)"
+                    for k, (v, side) in sorted(bounds.items())
+                }
+                return {**held, "steps": steps + int(held["steps"]), "held": notes}
+    return {**out, "steps": steps}
+
+
+def _held_search(problem, bounds, u, arrays, dtype, run) -> dict | None:
+    """Search the parameters of `problem` other than `bounds` (name -> (value, side)),
+    which are held at their bound values; None if nothing would be left to search."""
+    held_problem = replace(problem, fixed=tuple(sorted(bounds)))
+    if not held_problem.search_names:
+        return None
+    held_arrays = {
+        **arrays,
+        "fixed": {k: np.asarray(v, dtype=dtype) for k, (v, _) in sorted(bounds.items())},
+    }
+    return run(held_problem, {k: u[k] for k in held_problem.search_names}, held_arrays)
+
+
 # ----------------------------------------------------------------------------- starts
 
 
@@ -569,7 +690,15 @@ def _random_start(
     return start
 
 
-def _status(code: int, params: Mapping, loss: float, model: BRDFModel, max_steps: int):
+def _status(
+    code: int,
+    params: Mapping,
+    loss: float,
+    model: BRDFModel,
+    max_steps: int,
+    held: Mapping[str, str] | None = None,
+):
+    held = held or {}
     finite = math.isfinite(loss) and all(np.all(np.isfinite(v)) for v in params.values())
     if not finite:
         return "failed", "non-finite parameters or loss"
@@ -583,9 +712,11 @@ def _status(code: int, params: Mapping, loss: float, model: BRDFModel, max_steps
     else:
         text = optx.RESULTS._index_to_message[code] or "solver failure"
         return "failed", text.strip().splitlines()[0]
-    notes = []
+    notes = list(held.values())
     for p in model.parameters:
         v = np.asarray(params[p.name])
+        if p.name in held:
+            continue
         if not p.colour and not math.isinf(p.upper) and v >= p.upper * (1 - 1e-3):
             notes.append(f"{p.name} at its upper limit {p.upper:g} (the optimum is on the bound)")
         if p.name in ("roughness",) and v <= 1e-3:
@@ -678,12 +809,16 @@ def fit(
             f"{material}: no samples left to fit after masking ({n_total} samples; missing "
             f"values, below-horizon directions and theta beyond {grazing_cutoff_deg:g} deg removed)"
         )
-    wi = np.asarray(samples.wi, dtype=np.float64)[mask]
-    wo = np.asarray(samples.wo, dtype=np.float64)[mask]
-    values = np.asarray(samples.values, dtype=np.float64)[mask]
-    weight = np.asarray(samples.weights, dtype=np.float64)[mask]
+    rows = None if n_fit == n_total else np.flatnonzero(mask)
+
+    def fitted(a) -> np.ndarray:
+        a = np.asarray(a, dtype=np.float64)
+        return a if rows is None else np.take(a, rows, axis=0)
+
+    wi, wo, values, weight = (fitted(a) for a in (samples.wi, samples.wo, samples.values,
+                                                  samples.weights))  # fmt: skip
     if extra_weights is not None:
-        weight = weight * extra_weights[mask]
+        weight = weight * fitted(extra_weights)
 
     separable = model.name in SEPARABLE_FORMS and model == get_model(model.name)
     use_projection = bool(projection and separable)
@@ -710,8 +845,13 @@ def fit(
 
     compile_s = 0.0
 
-    def run_start(start: Mapping, arrays_per_stage: list) -> tuple:
+    def run(problem: _Problem, u0: dict, arrays: dict) -> dict:
         nonlocal compile_s
+        out, paid = _run("solve", problem, u0, arrays, x64)
+        compile_s += paid
+        return out
+
+    def run_start(start: Mapping, arrays_per_stage: list) -> tuple:
         iterations = 0
         params = {k: np.asarray(v, dtype=np.float64) for k, v in start.items()}
         out = None
@@ -720,11 +860,10 @@ def fit(
                 k: transforms[k].to_unconstrained(params[k]).astype(dtype)
                 for k in problem.search_names
             }
-            out, paid = _run("solve", problem, u0, arrays, x64)
-            compile_s += paid
+            out = _search(problem, u0, arrays, transforms, dtype, run)
             iterations += int(out["steps"])
             params = {k: np.asarray(v, dtype=np.float64) for k, v in out["params"].items()}
-            if int(out["code"]) != int(optx.RESULTS.successful._value):
+            if int(out["code"]) != _SUCCESS:
                 break
         return float(out["loss"]), iterations, params, out
 
@@ -742,7 +881,8 @@ def fit(
     finite_runs = [r for r in runs if math.isfinite(r[0])]
     best = min(finite_runs, key=lambda r: r[0]) if finite_runs else runs[0]
     # Agreement floor: losses this small relative to the data's own energy are rounding.
-    energy = float(np.sum(weight[:, None] * (values * wi[:, 2:3]) ** 2) / (3.0 * weight.sum()))
+    energy = float(np.einsum("i,ij,ij->", weight * wi[:, 2] ** 2, values, values))
+    energy /= 3.0 * weight.sum()
     floor = (1e-12 if x64 else 1e-6) * energy
     agreed = sum(
         1 for r in finite_runs if abs(r[0] - best[0]) <= AGREEMENT_RTOL * abs(best[0]) + floor
@@ -752,7 +892,8 @@ def fit(
         best = run_start(best[2], stage_arrays)
         best = (best[0], best[1] + search_iterations, best[2], best[3])
     loss, iterations, params, out = best
-    status, message = _status(int(out["code"]), params, loss, model, int(max_steps))
+    held = dict(out.get("held", {}))
+    status, message = _status(int(out["code"]), params, loss, model, int(max_steps), held)
     if len(stages) > 1 and status == "converged":
         message += f" (started from the variable-projection ngan fit, then {metric})"
 
