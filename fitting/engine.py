@@ -477,7 +477,7 @@ def _residual_fn(problem: _Problem):
 def _solve(u0: dict, data: dict, problem: _Problem) -> dict:
     residual, transforms = _residual_fn(problem)
     if u0:
-        solver = problem.solver.build()
+        solver = problem.solver.build(normal_equations=problem.projection)
         if problem.solver.least_squares:
             sol = optx.least_squares(
                 residual, solver, u0, args=data, max_steps=problem.max_steps, throw=False

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import lineax as lx
 import optimistix as optx
 
 from brdf.errors import InvalidParameterError, UnknownNameError
@@ -35,10 +36,23 @@ class SolverConfig:
     def least_squares(self) -> bool:
         return self.name != "bfgs"
 
-    def build(self) -> optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser:
-        """The optimistix solver object."""
+    def build(
+        self, *, normal_equations: bool = False
+    ) -> optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser:
+        """The optimistix solver object.
+
+        normal_equations: Levenberg-Marquardt solves its damped step through the normal
+        equations (Cholesky of J^T J + lambda I, one pass over the residual's Jacobian)
+        instead of a QR factorisation of the tall Jacobian. Meant for searches over a
+        few well-scaled unknowns (the shape parameters under variable projection), where
+        squaring the condition number costs no accuracy; the damping keeps the matrix
+        positive definite.
+        """
         if self.name == "levenberg-marquardt":
-            return optx.LevenbergMarquardt(rtol=self.rtol, atol=self.atol)
+            linear_solver = lx.Normal(lx.Cholesky()) if normal_equations else lx.QR()
+            return optx.LevenbergMarquardt(
+                rtol=self.rtol, atol=self.atol, linear_solver=linear_solver
+            )
         if self.name == "gauss-newton":
             return optx.GaussNewton(rtol=self.rtol, atol=self.atol)
         if self.name == "dogleg":
