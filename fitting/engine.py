@@ -474,17 +474,35 @@ def _residual_fn(problem: _Problem):
     return residual, transforms
 
 
+def _data_energy(problem: _Problem, data: Mapping) -> jnp.ndarray:
+    """The metric's loss of a zero fit: sum of the squared residual at f = 0."""
+    if problem.projection:
+        return data["energy"]
+    zero = jnp.zeros_like(data["values"])
+    r = metric_residual(problem.metric, data["values"], zero, data["cos_i"], data["root_w"])
+    return jnp.sum(r * r)
+
+
 def _solve(u0: dict, data: dict, problem: _Problem) -> dict:
     residual, transforms = _residual_fn(problem)
     if u0:
         solver = problem.solver.build(normal_equations=problem.projection)
+        # The solvers see the residual relative to the data's own root mean square, so that
+        # J^T J is of order one against Levenberg-Marquardt's initial damping (1) whatever
+        # the data's brightness; the minimiser is unchanged.
+        energy = _data_energy(problem, data)
+        scale = jnp.where(energy > 0, 1.0 / jnp.sqrt(jnp.where(energy > 0, energy, 1.0)), 1.0)
+
+        def scaled(u, d):
+            return residual(u, d) * scale
+
         if problem.solver.least_squares:
             sol = optx.least_squares(
-                residual, solver, u0, args=data, max_steps=problem.max_steps, throw=False
+                scaled, solver, u0, args=data, max_steps=problem.max_steps, throw=False
             )
         else:
             sol = optx.minimise(
-                lambda u, d: 0.5 * jnp.sum(residual(u, d) ** 2),
+                lambda u, d: 0.5 * jnp.sum(scaled(u, d) ** 2),
                 solver,
                 u0,
                 args=data,
