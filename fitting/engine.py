@@ -303,6 +303,19 @@ _HASH_BITS = 20
 _HASH_MULTIPLIERS = (0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9)
 
 
+def _hash_groups(bits: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """(slot per row, slot owner row, row equals its owner, groups among those rows)."""
+    mixed = np.zeros(len(bits), dtype=np.uint64)
+    for column, multiplier in zip(bits.T, _HASH_MULTIPLIERS, strict=False):
+        mixed ^= column * np.uint64(multiplier)
+        mixed ^= mixed >> np.uint64(31)
+    slot = (mixed * np.uint64(_HASH_MULTIPLIERS[0]) >> np.uint64(64 - _HASH_BITS)).astype(np.intp)
+    owner = np.empty(2**_HASH_BITS, dtype=np.intp)
+    owner[slot] = np.arange(len(bits))
+    same = np.all(bits[owner[slot]] == bits, axis=1)
+    return slot, owner, same, int(np.count_nonzero(owner[slot[same]] == np.flatnonzero(same)))
+
+
 def _group_ids(keys: np.ndarray, limit: int) -> tuple[np.ndarray, np.ndarray] | None:
     """Group index per row of float64 `keys` (N, k <= 3), rows equal up to a relative
     2**-40 (the keys' 40 leading mantissa bits) sharing a group, and one row of each group;
@@ -314,21 +327,14 @@ def _group_ids(keys: np.ndarray, limit: int) -> tuple[np.ndarray, np.ndarray] | 
     """
     bits = np.ascontiguousarray(keys, dtype=np.float64).view(np.uint64) >> np.uint64(12)
     n = len(bits)
-    mixed = np.zeros(n, dtype=np.uint64)
-    for column, multiplier in zip(bits.T, _HASH_MULTIPLIERS, strict=False):
-        mixed ^= column * np.uint64(multiplier)
-        mixed ^= mixed >> np.uint64(31)
-    slot = (mixed * np.uint64(_HASH_MULTIPLIERS[0]) >> np.uint64(64 - _HASH_BITS)).astype(np.intp)
-    owner = np.empty(2**_HASH_BITS, dtype=np.intp)
-    owner[slot] = np.arange(n)
-    rep = owner[slot]
-    same = np.all(bits[rep] == bits, axis=1)
+    if n >= 64 and _hash_groups(bits[::4])[3] > limit:  # a subset has no more groups
+        return None
+    slot, owner, same, hashed = _hash_groups(bits)
+    if hashed > limit:
+        return None
     used = np.zeros(2**_HASH_BITS, dtype=bool)
     used[slot[same]] = True
     remap = np.cumsum(used) - 1
-    hashed = int(remap[-1]) + 1
-    if hashed > limit:
-        return None
     group = remap[slot]
     first = owner[np.flatnonzero(used)]
     if not same.all():
