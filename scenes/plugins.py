@@ -32,12 +32,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from brdf.errors import DataFormatError
+from brdf.merl import MERL_SHAPE
 from brdf.registry import MODELS, get_model
 
 from ._mitsuba import load_mitsuba
 
 TABLE_PLUGIN = "merl_table"
-MERL_RES = (90, 90, 180)  # theta_half, theta_diff, phi_diff
 _INV_PI = 1.0 / math.pi
 _SCHLICK_MEAN = 1.0 / 21.0  # integral of (1 - mu)^5 2 mu dmu over [0, 1]
 
@@ -64,7 +64,7 @@ def table_bsdf_dict(table) -> dict:
     NaN (missing) and negative cells become 0; values are stored as float32.
     """
     values = np.asarray(getattr(table, "values", table), dtype=np.float64)
-    if values.shape != (*MERL_RES, 3):
+    if values.shape != (*MERL_SHAPE, 3):
         raise DataFormatError(
             f"MERL table values must have shape (90, 90, 180, 3), got {values.shape}"
         )
@@ -362,7 +362,7 @@ def _plugin_classes():
             if "values" not in props:
                 raise DataFormatError("merl_table: missing 'values' (use table_bsdf_dict)")
             values = props["values"]
-            if tuple(values.shape) != (math.prod(MERL_RES), 3):
+            if tuple(values.shape) != (math.prod(MERL_SHAPE), 3):
                 raise DataFormatError(
                     f"merl_table: values shape {tuple(values.shape)} != (1458000, 3)"
                 )
