@@ -266,16 +266,31 @@ def _plugin_classes():
     glossy_flag = mi.BSDFFlags.GlossyReflection
     front = mi.BSDFFlags.FrontSide
 
-    def sample_sample_record(wo, pdf, lobe_chosen):
-        bs = dr.zeros(mi.BSDFSample3f)
-        bs.wo = wo
-        bs.pdf = pdf
-        bs.eta = 1.0
-        bs.sampled_type = dr.select(lobe_chosen, mi.UInt32(+glossy_flag), mi.UInt32(+diffuse_flag))
-        bs.sampled_component = dr.select(lobe_chosen, mi.UInt32(1), mi.UInt32(0))
-        return bs
+    class PluginBSDF(mi.BSDF):
+        """Shared plumbing: subclasses define `eval_pdf`; `eval`, `pdf` and the sample record
+        follow from it."""
 
-    class AnalyticBSDF(mi.BSDF):
+        def eval(self, ctx, si, wo, active=True):
+            return self.eval_pdf(ctx, si, wo, active)[0]
+
+        def pdf(self, ctx, si, wo, active=True):
+            return self.eval_pdf(ctx, si, wo, active)[1]
+
+        def sampled(self, ctx, si, wo, lobe_chosen, active):
+            """(BSDFSample3f, weight = f_r cos / pdf) for a direction `wo` already drawn."""
+            value, pdf = self.eval_pdf(ctx, si, wo, active)
+            ok = active & (pdf > 0)
+            bs = dr.zeros(mi.BSDFSample3f)
+            bs.wo = wo
+            bs.pdf = dr.select(ok, pdf, 0.0)
+            bs.eta = 1.0
+            bs.sampled_type = dr.select(
+                lobe_chosen, mi.UInt32(+glossy_flag), mi.UInt32(+diffuse_flag)
+            )
+            bs.sampled_component = dr.select(lobe_chosen, mi.UInt32(1), mi.UInt32(0))
+            return bs, dr.select(ok, value / dr.select(ok, pdf, 1.0), 0.0)
+
+    class AnalyticBSDF(PluginBSDF):
         """A registry model as a Mitsuba BSDF (see the module docstring for conventions)."""
 
         def __init__(self, props, model_name):
@@ -324,12 +339,6 @@ def _plugin_classes():
             pdf = self._pdf(wi, wo, self.lobe_probability())
             return dr.select(ok, value, 0.0), dr.select(ok, pdf, 0.0)
 
-        def eval(self, ctx, si, wo, active=True):
-            return self.eval_pdf(ctx, si, wo, active)[0]
-
-        def pdf(self, ctx, si, wo, active=True):
-            return self.eval_pdf(ctx, si, wo, active)[1]
-
         def sample(self, ctx, si, sample1, sample2, active=True):
             wi = si.wi
             p_lobe = self.lobe_probability()
@@ -338,10 +347,7 @@ def _plugin_classes():
             if self.twin.lobe_sample is not None:
                 lobe_chosen = sample1 < p_lobe
                 wo = dr.select(lobe_chosen, self.twin.lobe_sample(mi, self.params, wi, sample2), wo)
-            value, pdf = self.eval_pdf(ctx, si, wo, active)
-            ok = active & (pdf > 0)
-            weight = dr.select(ok, value / dr.select(ok, pdf, 1.0), 0.0)
-            return sample_sample_record(wo, dr.select(ok, pdf, 0.0), lobe_chosen), weight
+            return self.sampled(ctx, si, wo, lobe_chosen, active)
 
         def traverse(self, callback):
             for name, value in self.params.items():
@@ -354,7 +360,7 @@ def _plugin_classes():
             values = ", ".join(f"{k}={v}" for k, v in self.params.items())
             return f"{plugin_name(self.model.name)}[{values}]"
 
-    class TableBSDF(mi.BSDF):
+    class TableBSDF(PluginBSDF):
         """A MERL-format table as a Mitsuba BSDF: nearest bin, missing cells 0, cosine sampling."""
 
         def __init__(self, props):
@@ -385,18 +391,9 @@ def _plugin_classes():
             pdf = dr.maximum(wo.z, 0.0) * _INV_PI
             return dr.select(ok, value, 0.0), dr.select(ok, pdf, 0.0)
 
-        def eval(self, ctx, si, wo, active=True):
-            return self.eval_pdf(ctx, si, wo, active)[0]
-
-        def pdf(self, ctx, si, wo, active=True):
-            return self.eval_pdf(ctx, si, wo, active)[1]
-
         def sample(self, ctx, si, sample1, sample2, active=True):
             wo = mi.warp.square_to_cosine_hemisphere(sample2)
-            value, pdf = self.eval_pdf(ctx, si, wo, active)
-            ok = active & (pdf > 0)
-            weight = dr.select(ok, value / dr.select(ok, pdf, 1.0), 0.0)
-            return sample_sample_record(wo, dr.select(ok, pdf, 0.0), mi.Bool(False)), weight
+            return self.sampled(ctx, si, wo, mi.Bool(False), active)
 
         def traverse(self, callback):
             callback.put("values", self.values, mi.ParamFlags.NonDifferentiable)
