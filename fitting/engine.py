@@ -207,7 +207,11 @@ def _load(data, *, bin_position: str, stride: int, seed: int) -> tuple[str | Non
     )
 
 
-def _fitted_mask(samples, extra_weights, cutoff_deg: float) -> np.ndarray:
+def fitted_mask(
+    samples, extra_weights=None, cutoff_deg: float = DEFAULT_GRAZING_CUTOFF_DEG
+) -> np.ndarray:
+    """The samples every metric uses: finite values, both cosines >= cos(cut-off), weight > 0
+    (and extra weight > 0 when given)."""
     wi = np.asarray(samples.wi, dtype=np.float64)
     wo = np.asarray(samples.wo, dtype=np.float64)
     values = np.asarray(samples.values, dtype=np.float64)
@@ -826,7 +830,7 @@ def fit(
             )
         if np.any(extra_weights < 0):
             raise InvalidParameterError("weights must be >= 0")
-    mask = _fitted_mask(samples, extra_weights, grazing_cutoff_deg)
+    mask = fitted_mask(samples, extra_weights, grazing_cutoff_deg)
     n_fit = int(mask.sum())
     if n_fit == 0:
         raise FitError(

@@ -38,6 +38,7 @@ from brdf.errors import InvalidParameterError, OutputError
 from brdf.registry import MODELS, get_model
 
 from . import plots
+from .engine import fitted_mask
 from .metrics import DEFAULT_GRAZING_CUTOFF_DEG, METRICS, check_metric, metric_residual
 
 DEFAULT_MATERIALS: tuple[str, ...] = (
@@ -110,19 +111,6 @@ class Report:
 # --- Numbers ----------------------------------------------------------------------------------
 
 
-def fitted_mask(samples, grazing_cutoff_deg: float = DEFAULT_GRAZING_CUTOFF_DEG) -> np.ndarray:
-    """The samples every metric uses: finite values, both cosines >= cos(cut-off), weight > 0.
-
-    The same selection as `fitting.engine.fit` (without extra weights).
-    """
-    cos_cut = math.cos(math.radians(grazing_cutoff_deg))
-    wi, wo = np.asarray(samples.wi), np.asarray(samples.wo)
-    weights = np.asarray(samples.weights)
-    mask = np.all(np.isfinite(samples.values), axis=1) & (wi[:, 2] > 0) & (wo[:, 2] > 0)
-    mask &= (wi[:, 2] >= cos_cut) & (wo[:, 2] >= cos_cut)
-    return mask & np.isfinite(weights) & (weights > 0)
-
-
 def evaluate_model(
     model, params: Mapping[str, object], wi: np.ndarray, wo: np.ndarray
 ) -> np.ndarray:
@@ -155,7 +143,7 @@ def metric_losses(
     import jax
     import jax.numpy as jnp
 
-    mask = fitted_mask(samples, grazing_cutoff_deg)
+    mask = fitted_mask(samples, cutoff_deg=grazing_cutoff_deg)
     wi, wo = np.asarray(samples.wi)[mask], np.asarray(samples.wo)[mask]
     measured = np.asarray(samples.values)[mask]
     weight = np.asarray(samples.weights)[mask]
