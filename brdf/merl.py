@@ -37,7 +37,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ._atomic import atomic_output
+from .outputs import atomic_output
 from .errors import DataFormatError, InvalidParameterError, OutputError
 from .samples import Samples, metadata_json
 

@@ -22,7 +22,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ._atomic import atomic_output
+from .outputs import atomic_output
 from .errors import DataFormatError, InvalidParameterError
 
 HEMISPHERE_PAIR_MEASURE = (2.0 * math.pi) ** 2

@@ -7,7 +7,7 @@ import json
 import sys
 
 from brdf import parse_model_list
-from brdf._atomic import write_text_atomic
+from brdf.outputs import write_text_atomic
 from brdf.errors import InvalidParameterError
 
 from .bench import DEFAULT_BENCH_MODELS, DEFAULT_NOISE, QUICK_STRIDE, bench_markdown, run_bench

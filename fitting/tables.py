@@ -16,7 +16,7 @@ import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
-from brdf._atomic import atomic_output
+from brdf.outputs import atomic_output
 from brdf.errors import DataFormatError
 
 TABLE_NAMES = ("params.json", "params.csv", "params.md")

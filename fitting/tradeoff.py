@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from brdf import get_model
-from brdf._atomic import atomic_output, write_text_atomic
+from brdf.outputs import atomic_output, write_text_atomic
 from brdf.errors import InvalidParameterError
 
 from .engine import fit

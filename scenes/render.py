@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from brdf._atomic import atomic_output, write_text_atomic
+from brdf.outputs import atomic_output, write_text_atomic
 from brdf.errors import DataFormatError, InvalidParameterError, OutputError
 from brdf.registry import get_model
 

@@ -41,7 +41,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from brdf._atomic import atomic_output
+from brdf.outputs import atomic_output
 from brdf.errors import DataFormatError, InvalidParameterError, UnknownNameError
 from brdf.merl import MERL_SHAPE, N_CELLS, cell_weights, merl_indices
 from brdf.samples import metadata_json

@@ -1,4 +1,4 @@
-"""Atomic file output: a failed or interrupted write leaves no file behind."""
+"""Atomic file output: a failed or interrupted write leaves no file behind (public helpers)."""
 
 from __future__ import annotations
 
