@@ -7,7 +7,23 @@ from ._mitsuba import VARIANT, load_mitsuba
 from .catalog import CATALOG, Material, get_material
 from .gonio import eval_bsdf, measure_merl, measure_samples
 from .plugins import model_bsdf_dict, register_plugins, table_bsdf_dict
-from .render import Reference, compare, read_exr, render, write_exr
+from .render import (
+    Reference,
+    compare,
+    error_map,
+    errors_markdown,
+    image_errors,
+    psnr,
+    read_exr,
+    relative_l2,
+    render,
+    rmse,
+    tone_map,
+    write_errors,
+    write_exr,
+    write_png,
+    write_side_by_side,
+)
 from .scene_defs import SCENES, SceneSpec
 from .sources import load_reflectance, load_table, synthesize
 from .usage import SceneUsage, compute_usage, read_usage, write_usage
@@ -28,6 +44,16 @@ __all__ = [
     "SCENES",
     "SceneSpec",
     "compare",
+    "error_map",
+    "errors_markdown",
+    "image_errors",
+    "psnr",
+    "relative_l2",
+    "rmse",
+    "tone_map",
+    "write_errors",
+    "write_png",
+    "write_side_by_side",
     "model_bsdf_dict",
     "read_exr",
     "register_plugins",
