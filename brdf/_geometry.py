@@ -8,7 +8,7 @@ horizon (cos theta <= 0). Models return f_r in 1/sr, without the cosine factor.
 
 from __future__ import annotations
 
-import jax.numpy as jnp
+from ._lazy import jnp
 
 # Smallest cosine used in a denominator or a logarithm. Representable in float32, and its
 # fourth power (Beckmann's cos^4) stays finite inside the log-domain formulas.

@@ -6,12 +6,12 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
-import jax.numpy as jnp
 import numpy as np
 
+from ._lazy import jnp
 from .errors import InvalidParameterError
 
-Params = Mapping[str, jnp.ndarray]
+Params = Mapping[str, "jnp.ndarray"]
 
 
 @dataclass(frozen=True)

@@ -6,9 +6,8 @@ n = `exponent` (the normal in n . h is z).
 
 from __future__ import annotations
 
-import jax.numpy as jnp
-
 from ._geometry import cos_theta, half_vector, mask_horizon, pow_unit
+from ._lazy import jnp
 from ._model import BRDFModel, Params
 from .lambert import diffuse_term
 from .shared import EXPONENT, KD, KS

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import jax.numpy as jnp
-
 from ._geometry import mask_horizon
+from ._lazy import jnp
 from ._model import BRDFModel, Params
 from .shared import KD
 

@@ -37,8 +37,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from .outputs import atomic_output
 from .errors import DataFormatError, InvalidParameterError, OutputError
+from .outputs import atomic_output
 from .samples import Samples, metadata_json
 
 MERL_SHAPE = (90, 90, 180)

@@ -6,9 +6,8 @@ mirror direction of wi and n = `exponent`.
 
 from __future__ import annotations
 
-import jax.numpy as jnp
-
 from ._geometry import dot, mask_horizon, mirror, pow_unit
+from ._lazy import jnp
 from ._model import BRDFModel, Params
 from .lambert import diffuse_term
 from .shared import EXPONENT, KD, KS

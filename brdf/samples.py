@@ -22,8 +22,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from .outputs import atomic_output
 from .errors import DataFormatError, InvalidParameterError
+from .outputs import atomic_output
 
 HEMISPHERE_PAIR_MEASURE = (2.0 * math.pi) ** 2
 """Measure of (wi, wo) over hemisphere x hemisphere, in sr^2."""

@@ -9,9 +9,8 @@ D is evaluated in the log domain so that tiny roughness and grazing half vectors
 
 from __future__ import annotations
 
-import jax.numpy as jnp
-
 from ._geometry import COS_FLOOR, cos_theta, dot, half_vector, mask_horizon, safe_log
+from ._lazy import jnp
 from ._model import BRDFModel, Parameter, Params
 from .lambert import diffuse_term
 from .shared import KD, KS
