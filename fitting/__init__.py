@@ -1,37 +1,40 @@
-"""Fitting analytic BRDFs to reflectance data: solvers, metrics, tables and the CLI."""
+"""The fitting engine: analytic BRDFs fitted to reflectance by weighted nonlinear least
+squares (optimistix, variable projection), and the parameter tables a fit writes.
 
-from .bench import BenchRecord, run_bench
-from .engine import FitResult, enable_compilation_cache, fit, fit_many
-from .metrics import METRICS
-from .report import DEFAULT_MATERIALS, MaterialReport, Report, build_report
-from .selection import Selection, fit_for_scene, scene_study, scene_weights, select_model
-from .solvers import SOLVERS
-from .tables import read_params, write_tables
-from .tradeoff import TradeoffPoint, pareto_front, plot_pareto, run_tradeoff, write_tradeoff
+`fit(model, data, options)` is the entry point (see `fitting.engine`). Names are imported on
+first use, so that importing this package (or `fitting.options`) does not load JAX.
+"""
 
-__all__: list[str] = [
-    "DEFAULT_MATERIALS",
-    "METRICS",
-    "SOLVERS",
-    "FitResult",
-    "MaterialReport",
-    "Report",
-    "build_report",
-    "enable_compilation_cache",
-    "fit",
-    "fit_many",
-    "read_params",
-    "Selection",
-    "fit_for_scene",
-    "scene_study",
-    "scene_weights",
-    "select_model",
-    "write_tables",
-    "BenchRecord",
-    "run_bench",
-    "TradeoffPoint",
-    "pareto_front",
-    "plot_pareto",
-    "run_tradeoff",
-    "write_tradeoff",
-]
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "FitOptions": "options",
+    "DEFAULT_MAX_STEPS": "options",
+    "DEFAULT_RESTARTS": "options",
+    "PRECISIONS": "options",
+    "METRICS": "metrics",
+    "DEFAULT_GRAZING_CUTOFF_DEG": "metrics",
+    "SOLVERS": "solvers",
+    "DEFAULT_SOLVER": "solvers",
+    "FitResult": "result",
+    "STATUSES": "result",
+    "fit": "engine",
+    "fit_many": "engine",
+    "as_samples": "engine",
+    "fitted_mask": "prepare",
+    "enable_compilation_cache": "cache",
+    "read_params": "tables",
+    "write_tables": "tables",
+    "params_markdown": "tables",
+    "params_json": "tables",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -22,9 +22,12 @@ Error measures (same for every metric), with d = (y - f) c over the fitted sampl
 
 from __future__ import annotations
 
-import jax.numpy as jnp
+from typing import TYPE_CHECKING
 
 from brdf.errors import UnknownNameError
+
+if TYPE_CHECKING:
+    import jax.numpy as jnp
 
 METRICS: tuple[str, ...] = ("ngan", "log", "cbrt")
 CBRT_EPS = 1e-6
@@ -47,6 +50,8 @@ def metric_residual(
 ) -> jnp.ndarray:
     """Residual (3, N) of `metric` for channel-major `measured` and `fitted` (3, N);
     `root_w` (N,) is sqrt(w) / sqrt(3 sum w) (0 on padding)."""
+    import jax.numpy as jnp
+
     c = cos_i
     rw = root_w
     if metric == "ngan":
@@ -63,6 +68,8 @@ def error_measures(
 ) -> tuple[jnp.ndarray, jnp.ndarray]:
     """(rmse, relative_error) of f_r cos(theta_i), channel-major (3, N) values; `weight` (N,)
     is w (0 on padding)."""
+    import jax.numpy as jnp
+
     c = cos_i
     w = weight
     diff2 = jnp.sum(w * ((measured - fitted) * c) ** 2)

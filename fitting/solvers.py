@@ -8,9 +8,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import lineax as lx
-import optimistix as optx
-
 from brdf.errors import InvalidParameterError, UnknownNameError
 
 SOLVERS: tuple[str, ...] = ("levenberg-marquardt", "gauss-newton", "dogleg", "bfgs")
@@ -36,9 +33,7 @@ class SolverConfig:
     def least_squares(self) -> bool:
         return self.name != "bfgs"
 
-    def build(
-        self, *, normal_equations: bool = False
-    ) -> optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser:
+    def build(self, *, normal_equations: bool = False):
         """The optimistix solver object.
 
         normal_equations: Levenberg-Marquardt solves its damped step through the normal
@@ -48,6 +43,9 @@ class SolverConfig:
         squaring the condition number costs no accuracy; the damping keeps the matrix
         positive definite.
         """
+        import lineax as lx
+        import optimistix as optx
+
         if self.name == "levenberg-marquardt":
             linear_solver = lx.Normal(lx.Cholesky()) if normal_equations else lx.QR()
             return optx.LevenbergMarquardt(

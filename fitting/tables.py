@@ -16,8 +16,8 @@ import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
-from brdf.outputs import atomic_output
 from brdf.errors import DataFormatError
+from brdf.outputs import atomic_output
 
 TABLE_NAMES = ("params.json", "params.csv", "params.md")
 REQUIRED_KEYS = {
@@ -89,22 +89,14 @@ def _fmt(x) -> str:
     return f"{x:.3g}" if 1e-3 <= abs(x) < 1e4 else f"{x:.2e}"
 
 
-def params_markdown(results: Iterable) -> str:
-    """A Markdown table like Ngan et al.'s: material x model, parameters and errors."""
+def params_rows(results: Iterable) -> tuple[list[str], list[list[str]]]:
+    """(header, rows) of the parameter table like Ngan et al.'s: material x model,
+    parameters and errors, formatted; the material is named on its first row only."""
     records = _records(results)
     names = _ordered_parameter_names(records)
-    header = [
-        "material",
-        "model",
-        *names,
-        "loss",
-        "rmse",
-        "rel. error",
-        "iters",
-        "time (s)",
-        "status",
-    ]
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    header = ["material", "model", *names, "loss", "rmse", "rel. error", "iters", "time (s)",
+              "status"]  # fmt: skip
+    rows = []
     previous = None
     for r in records:
         material = r["material"] if r["material"] != previous else ""
@@ -112,7 +104,15 @@ def params_markdown(results: Iterable) -> str:
         cells = [material, r["model"], *(_fmt(r["params"].get(n)) for n in names)]
         cells += [_fmt(r.get("loss")), _fmt(r.get("rmse")), _fmt(r.get("relative_error")),
                   str(r.get("iterations", "")), _fmt(r.get("time_s")), r.get("status", "")]  # fmt: skip
-        lines.append("| " + " | ".join(cells) + " |")
+        rows.append(cells)
+    return header, rows
+
+
+def params_markdown(results: Iterable) -> str:
+    """The parameter table (`params_rows`) as Markdown."""
+    header, rows = params_rows(results)
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(cells) + " |" for cells in rows]
     return "\n".join(lines) + "\n"
 
 

@@ -1,67 +1,78 @@
-"""The Mitsuba side: data synthesis, plugins, scenes and renders.
+"""The Mitsuba side: data synthesis, plugins, scenes, renders, comparisons and scene usage.
 
 Mitsuba is loaded only when a function here first needs it (`load_mitsuba`).
 """
 
 from ._mitsuba import VARIANT, load_mitsuba
 from .catalog import CATALOG, Material, get_material
+from .compare import Comparison, compare, errors_markdown, select_fits, write_errors
 from .gonio import eval_bsdf, measure_merl, measure_samples
-from .plugins import model_bsdf_dict, register_plugins, table_bsdf_dict
-from .render import (
-    Reference,
-    compare,
+from .images import (
     error_map,
-    errors_markdown,
     image_errors,
     psnr,
     read_exr,
     relative_l2,
-    render,
     rmse,
+    side_by_side_figure,
     tone_map,
-    write_errors,
     write_exr,
     write_png,
     write_side_by_side,
 )
-from .scene_defs import SCENES, SceneSpec
+from .plugins import model_bsdf_dict, register_plugins, table_bsdf_dict
+from .render import Reference, render, resolve_reference, table_reference
+from .scene_defs import DEFAULT_SCENE, SCENES, SceneSpec, get_scene, parse_scene_list
+from .settings import RenderSettings, check_resolution, check_spp
 from .sources import load_reflectance, load_table, synthesize
-from .usage import SceneUsage, compute_usage, read_usage, write_usage
+from .usage import SceneUsage, compute_usage, load_usage, read_usage, write_usage
 
 __all__ = [
     "CATALOG",
-    "Material",
-    "eval_bsdf",
-    "get_material",
-    "load_reflectance",
-    "load_table",
-    "measure_merl",
-    "measure_samples",
-    "synthesize",
-    "VARIANT",
-    "load_mitsuba",
-    "Reference",
+    "DEFAULT_SCENE",
     "SCENES",
+    "VARIANT",
+    "Comparison",
+    "Material",
+    "Reference",
+    "RenderSettings",
     "SceneSpec",
+    "SceneUsage",
+    "check_resolution",
+    "check_spp",
     "compare",
+    "compute_usage",
     "error_map",
     "errors_markdown",
+    "eval_bsdf",
+    "get_material",
+    "get_scene",
     "image_errors",
+    "load_mitsuba",
+    "load_reflectance",
+    "load_table",
+    "load_usage",
+    "measure_merl",
+    "measure_samples",
+    "model_bsdf_dict",
+    "parse_scene_list",
     "psnr",
+    "read_exr",
+    "read_usage",
+    "register_plugins",
     "relative_l2",
+    "render",
+    "resolve_reference",
     "rmse",
+    "select_fits",
+    "side_by_side_figure",
+    "synthesize",
+    "table_bsdf_dict",
+    "table_reference",
     "tone_map",
     "write_errors",
+    "write_exr",
     "write_png",
     "write_side_by_side",
-    "model_bsdf_dict",
-    "read_exr",
-    "register_plugins",
-    "render",
-    "table_bsdf_dict",
-    "write_exr",
-    "SceneUsage",
-    "compute_usage",
-    "read_usage",
     "write_usage",
 ]

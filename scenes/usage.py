@@ -41,12 +41,14 @@ from types import MappingProxyType
 
 import numpy as np
 
-from brdf.outputs import atomic_output
+from brdf.checks import check_integer, check_seed
 from brdf.errors import DataFormatError, InvalidParameterError, UnknownNameError
 from brdf.merl import MERL_SHAPE, N_CELLS, cell_weights, merl_indices
+from brdf.outputs import atomic_output
 from brdf.samples import metadata_json
 
 from ._mitsuba import load_mitsuba
+from .settings import check_resolution
 
 DEFAULT_RESOLUTION = (128, 128)
 DEFAULT_RAYS_PER_PIXEL = 4
@@ -66,7 +68,7 @@ class SceneUsage:
     error_weights: (90, 90, 180) summing to 1, or None: per cell the sum over its pairs of
     ``pixel coverage * mean_RGB(radiance / pdf)^2 / samples``, the weight with which an error
     of f_r cos(theta_i) in the cell enters the image's squared error (cross terms between
-    lights and samples ignored). Scene-aware fits use it (`fitting.selection`).
+    lights and samples ignored). Scene-aware fits use it (`studies.scene_fit`).
     Arrays are read-only.
     """
 
@@ -170,20 +172,10 @@ def _load_scene(mi, scene: str | os.PathLike, resolution: tuple[int, int]):
 
 
 def _check(resolution, rays_per_pixel, light_samples, seed) -> None:
-    if len(resolution) != 2 or any(int(r) != r or not 1 <= r <= 4096 for r in resolution):
-        raise InvalidParameterError(
-            f"resolution must be (width, height) in [1, 4096], got {resolution}"
-        )
-    if int(rays_per_pixel) != rays_per_pixel or not 1 <= rays_per_pixel <= 256:
-        raise InvalidParameterError(
-            f"rays_per_pixel must be an integer in [1, 256], got {rays_per_pixel}"
-        )
-    if int(light_samples) != light_samples or not 1 <= light_samples <= 1024:
-        raise InvalidParameterError(
-            f"light_samples must be an integer in [1, 1024], got {light_samples}"
-        )
-    if int(seed) != seed or seed < 0:
-        raise InvalidParameterError(f"seed must be a non-negative integer, got {seed}")
+    check_resolution(resolution)
+    check_seed(seed)
+    check_integer("rays_per_pixel", rays_per_pixel, 1, 256)
+    check_integer("light_samples", light_samples, 1, 1024)
 
 
 def _columns(value, n: int) -> np.ndarray:

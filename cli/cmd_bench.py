@@ -1,0 +1,73 @@
+"""`brdf-fit bench`: time our fits against scipy.optimize.least_squares on one table."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from . import options
+
+DEFAULT_BENCH_MODELS = ("blinn-phong", "torrance-sparrow", "phong")
+DEFAULT_NOISE = 0.01
+QUICK_STRIDE = 8
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "bench",
+        help="benchmark our fits against scipy least_squares on a synthesised MERL table",
+        description="Synthesise a full MERL table of a Blinn-Phong + Lambert material, fit "
+        "each model with ours (steady state, compile reported apart) and with "
+        "scipy.optimize.least_squares (trf, finite differences) on the identical residual, "
+        "and print model, times, ratio, losses, compile time and peak memory.",
+    )
+    parser.add_argument("--models", default=",".join(DEFAULT_BENCH_MODELS),
+                        help=f"comma-separated models (default: {','.join(DEFAULT_BENCH_MODELS)})")  # fmt: skip
+    parser.add_argument("--stride", type=options.stride, default=None,
+                        help=f"use every K-th MERL cell per axis (default 1; --quick: {QUICK_STRIDE})")  # fmt: skip
+    parser.add_argument("--quick", action="store_true",
+                        help=f"coarse grid (stride {QUICK_STRIDE}) and one timed repeat, for tests")  # fmt: skip
+    parser.add_argument("--repeats", type=options.count("--repeats", 1, 100), default=None,
+                        help="timed steady-state calls of our fit per model (default 3; --quick: 1)")  # fmt: skip
+    parser.add_argument("--noise", type=options.finite("--noise", 0.0, 10.0), default=DEFAULT_NOISE,
+                        help=f"multiplicative noise of the synthesised table (default {DEFAULT_NOISE})")  # fmt: skip
+    options.add_seed(parser)
+    parser.add_argument("--solver", default="levenberg-marquardt",
+                        help=f"one of {', '.join(options.SOLVER_NAMES)}")  # fmt: skip
+    parser.add_argument("--precision", default="float64", help="float64 or float32")
+    parser.add_argument("--no-baseline", action="store_true", help="skip scipy (ours only)")
+    parser.add_argument("--json", metavar="FILE", help="write the records as JSON")
+    parser.add_argument("--cache-dir", metavar="DIR",
+                        help="persistent compilation cache (default ~/.cache/brdf-fit/jax)")  # fmt: skip
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from brdf import parse_model_list
+    from brdf.outputs import write_text_atomic
+    from fitting import FitOptions, enable_compilation_cache
+    from studies.bench import bench_markdown, run_bench
+
+    models = parse_model_list(args.models)
+    stride = args.stride if args.stride is not None else (QUICK_STRIDE if args.quick else 1)
+    repeats = args.repeats if args.repeats is not None else (1 if args.quick else 3)
+    enable_compilation_cache(args.cache_dir)
+
+    def progress(record) -> None:
+        print(f"  {record.model}: ours {record.time_s:.3f} s, baseline "
+              f"{record.baseline_time_s:.3f} s", file=sys.stderr)  # fmt: skip
+
+    records = run_bench(
+        [m.name for m in models], stride=stride, repeats=repeats, noise=args.noise,
+        seed=args.seed, baseline=not args.no_baseline, progress=progress,
+        options=FitOptions(solver=args.solver, precision=args.precision),
+    )  # fmt: skip
+    if args.json:
+        text = json.dumps([r.to_record() for r in records], sort_keys=True, indent=2)
+        write_text_atomic(args.json, text + "\n")
+    n = records[0].n_samples if records else 0
+    print(f"brdf-fit bench: {n} fitted samples (stride {stride}), steady-state median of "
+          f"{repeats}; ratio = baseline / ours; peak mem = peak RSS growth during the call")  # fmt: skip
+    print(bench_markdown(records), end="")
+    return 0

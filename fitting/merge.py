@@ -1,0 +1,113 @@
+"""Exact merging of samples that share the lobe's features (variable projection only).
+
+On the MERL grid many cells share the values the lobe depends on (Blinn-Phong: theta_h), so
+their rows can be merged into two per group without changing the loss (up to a constant),
+its gradient or its Gauss-Newton matrix: Blinn-Phong 900k rows -> about 105.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from .separable import SeparableForm
+
+_HASH_BITS = 20
+_HASH_MULTIPLIERS = (0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9)
+
+
+def _hash_groups(bits: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """(slot per row, slot owner row, row equals its owner, groups among those rows)."""
+    mixed = np.zeros(len(bits), dtype=np.uint64)
+    for column, multiplier in zip(bits.T, _HASH_MULTIPLIERS, strict=False):
+        mixed ^= column * np.uint64(multiplier)
+        mixed ^= mixed >> np.uint64(31)
+    slot = (mixed * np.uint64(_HASH_MULTIPLIERS[0]) >> np.uint64(64 - _HASH_BITS)).astype(np.intp)
+    owner = np.empty(2**_HASH_BITS, dtype=np.intp)
+    owner[slot] = np.arange(len(bits))
+    same = np.all(bits[owner[slot]] == bits, axis=1)
+    return slot, owner, same, int(np.count_nonzero(owner[slot[same]] == np.flatnonzero(same)))
+
+
+def _group_ids(keys: np.ndarray, limit: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """Group index per row of float64 `keys` (N, k <= 3), rows equal up to a relative
+    2**-40 (the keys' 40 leading mantissa bits) sharing a group, and one row of each group;
+    None as soon as there are more than `limit` groups.
+
+    Exact, in O(N): rows are hashed into a table; a row whose key equals its slot owner's
+    joins that slot's group, and the few rows whose key lost a collision are grouped by
+    sorting.
+    """
+    bits = np.ascontiguousarray(keys, dtype=np.float64).view(np.uint64) >> np.uint64(12)
+    n = len(bits)
+    if n >= 64 and _hash_groups(bits[::4])[3] > limit:  # a subset has no more groups
+        return None
+    slot, owner, same, hashed = _hash_groups(bits)
+    if hashed > limit:
+        return None
+    used = np.zeros(2**_HASH_BITS, dtype=bool)
+    used[slot[same]] = True
+    remap = np.cumsum(used) - 1
+    group = remap[slot]
+    first = owner[np.flatnonzero(used)]
+    if not same.all():
+        rest = np.flatnonzero(~same)
+        _, index, inverse = np.unique(bits[rest], axis=0, return_index=True, return_inverse=True)
+        if hashed + len(index) > limit:
+            return None
+        group[rest] = hashed + inverse.reshape(-1)
+        first = np.concatenate([first, rest[index]])
+    return group, first
+
+
+def merge_rows(form: SeparableForm, features: Mapping, a, ya, energy: float) -> dict | None:
+    """Merge samples that share the lobe's group features, exactly.
+
+    Within a group the residual is t - kd/pi u1 - ks core u2 with u1 = a, u2 = a * scale
+    (t = a y per channel). Projecting onto an orthonormal basis of span(u1, u2), from the
+    2 x 2 Gram matrix G = V diag(lam) V^T (rows R = sqrt(lam) V^T, targets
+    z = lam^-1/2 V^T U^T t), keeps the loss up to a constant and its gradient and
+    Gauss-Newton matrix exactly. Returns None unless merging shrinks the data 4 times.
+    """
+    keys = np.stack([np.asarray(features[k], dtype=np.float64) for k in form.group_features], 1)
+    grouped = _group_ids(keys, limit=len(a) // 8)
+    if grouped is None:
+        return None
+    group, first = grouped
+    m = len(first)
+
+    def total(x):
+        return np.bincount(group, weights=x, minlength=m)
+
+    gram = np.empty((m, 2, 2))
+    if form.log_scale is None:  # u2 = u1: every sum over u2 repeats one over u1
+        gram[:] = total(a * a)[:, None, None]
+        h = np.stack([total(a * t) for t in ya])[:, :, None].repeat(2, axis=2)  # (3, m, 2)
+    else:
+        log_scale = features[form.log_scale]
+        finite = np.isfinite(log_scale)
+        u2 = a * np.where(finite, np.exp(np.where(finite, log_scale, 0.0)), 0.0)
+        gram[:, 0, 0] = total(a * a)
+        gram[:, 0, 1] = gram[:, 1, 0] = total(a * u2)
+        gram[:, 1, 1] = total(u2 * u2)
+        h = np.stack([np.stack([total(a * t), total(u2 * t)], -1) for t in ya])  # (3, m, 2)
+    lam, vec = np.linalg.eigh(gram)  # vec[:, :, i] is the eigenvector of lam[:, i]
+    keep = lam > 1e-13 * np.maximum(lam.max(axis=1, keepdims=True), 1e-300)
+    root = np.sqrt(np.where(keep, lam, 0.0))
+    r_rows = root[:, :, None] * np.swapaxes(vec, 1, 2)  # row i = sqrt(lam_i) v_i^T
+    proj = np.einsum("mji,cmj->cmi", vec, h)  # V^T h
+    z = np.where(keep, proj / np.where(keep, root, 1.0), 0.0)  # (3, m, 2)
+    rows = keep.reshape(-1)
+    merged = {k: np.asarray(features[k])[first] for k in form.group_features}
+    if "positive" in merged:
+        merged["log_x"] = np.where(merged["positive"], merged["log_x"], 0.0)
+    constant = max(energy - float(np.sum(z * z)), 0.0)
+    return {
+        "b1": r_rows[:, :, 0].reshape(-1)[rows] / np.pi,
+        "s2": r_rows[:, :, 1].reshape(-1)[rows],
+        "ya": z.reshape(3, -1)[:, rows],
+        "features": {k: np.repeat(v, 2)[rows] for k, v in merged.items()},
+        "energy": np.asarray(energy),
+        "constant": np.asarray(constant),
+    }

@@ -1,0 +1,180 @@
+"""Preparing a fit's data: the sample mask, the solver's arrays, padding.
+
+Samples are masked once: missing values, directions at or below the horizon, samples with
+theta_i or theta_o beyond the grazing cut-off and samples of zero weight never enter. The
+arrays are padded with zero-weight rows to a bucketed length so that tables of similar size
+share one compiled solver.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import numpy as np
+
+from brdf.errors import FitError, InvalidParameterError
+
+from .merge import merge_rows
+from .metrics import DEFAULT_GRAZING_CUTOFF_DEG
+from .problem import Problem
+
+PAD_BUCKETS = 16
+
+
+def fitted_mask(
+    samples, extra_weights=None, cutoff_deg: float = DEFAULT_GRAZING_CUTOFF_DEG
+) -> np.ndarray:
+    """The samples every metric uses: finite values, both cosines >= cos(cut-off), weight > 0
+    (and extra weight > 0 when given)."""
+    wi = np.asarray(samples.wi, dtype=np.float64)
+    wo = np.asarray(samples.wo, dtype=np.float64)
+    values = np.asarray(samples.values, dtype=np.float64)
+    weights = np.asarray(samples.weights, dtype=np.float64)
+    cos_cut = math.cos(math.radians(cutoff_deg))
+    mask = np.all(np.isfinite(values), axis=1) & (wi[:, 2] > 0) & (wo[:, 2] > 0)
+    mask &= (wi[:, 2] >= cos_cut) & (wo[:, 2] >= cos_cut)
+    mask &= np.isfinite(weights) & (weights > 0)
+    if extra_weights is not None:
+        mask &= extra_weights > 0
+    return mask
+
+
+def solver_rows(arrays: Mapping) -> int:
+    return len(arrays["b1"] if "b1" in arrays else arrays["cos_i"])
+
+
+def padded_length(n: int) -> int:
+    step = max(1, 2 ** max(0, int(math.floor(math.log2(max(n, 1)))) - int(math.log2(PAD_BUCKETS))))
+    return int(math.ceil(n / step) * step)
+
+
+def pad_rows(arrays: Mapping, n: int, fills: Mapping) -> dict:
+    """Pad every array's last axis from n to the bucketed length (fill per key, default 0)."""
+    extra = padded_length(n) - n
+    out = {}
+    for key, a in arrays.items():
+        if isinstance(a, Mapping):
+            out[key] = pad_rows(a, n, fills)
+        elif extra == 0 or np.ndim(a) == 0:
+            out[key] = a
+        else:
+            fill = fills.get(key, False if a.dtype == bool else 0.0)
+            widths = [(0, 0)] * (a.ndim - 1) + [(0, extra)]
+            out[key] = np.pad(a, widths, constant_values=fill)
+    return out
+
+
+def solver_arrays(problem: Problem, rows: FitRows, dtype, *, compress: bool = True) -> dict:
+    """Padded arrays the compiled solver reads for `rows`; padding rows carry zero weight.
+
+    Under variable projection the data enter through the weighted vectors b1 = a / pi
+    (kd's basis), s2 = a (ks's basis, times the lobe) and ya = a * y (3, rows) with
+    a = sqrt(w / (3 sum w)) cos(theta_i); when many samples share the lobe's features (the
+    MERL grid) they are merged exactly (`_compress`), and `constant` holds the part of the
+    loss no parameter can change.
+    """
+    wi, wo, values, weight = rows.wi, rows.wo, rows.values, rows.weight
+    n = len(values)
+    total = float(weight.sum())
+    cos_i = wi[:, 2]
+    root_w = np.sqrt(weight / (3.0 * total))
+    form = problem.form
+    features = form.features(wi, wo) if form is not None else {}
+    if problem.projection:
+        a = root_w * cos_i
+        ya = a * values.T
+        energy = float(np.sum(ya * ya))
+        if compress and form.lobe is not None and form.core is not None:
+            merged = merge_rows(form, features, a, ya, energy)
+            if merged is not None:
+                return cast_arrays(pad_rows(merged, len(merged["b1"]), {}), dtype)
+        arrays = {"b1": a / np.pi, "s2": a, "ya": ya, "features": features,
+                  "energy": np.asarray(energy)}  # fmt: skip
+        return cast_arrays(pad_rows(arrays, n, {"log_geometry": -np.inf}), dtype)
+    arrays: dict[str, Any] = {
+        "values": values.T,
+        "cos_i": cos_i,
+        "weight": weight / total,
+        "root_w": root_w,
+    }
+    if form is not None:
+        arrays["features"] = features
+    else:
+        arrays["wi"], arrays["wo"] = wi.T, wo.T
+    out = pad_rows(arrays, n, {"cos_i": 1.0, "log_geometry": -np.inf})
+    if form is None:  # padding directions: straight up, so that any model stays finite
+        out["wi"][2, n:] = 1.0
+        out["wo"][2, n:] = 1.0
+        out["wi"], out["wo"] = out["wi"].T.copy(), out["wo"].T.copy()
+    return cast_arrays(out, dtype)
+
+
+def cast_arrays(arrays: dict, dtype) -> dict:
+    def cast(a):
+        a = np.asarray(a)
+        return np.require(a, dtype=dtype, requirements="C") if a.dtype.kind == "f" else a
+
+    return jax.tree_util.tree_map(cast, arrays)
+
+
+@dataclass(frozen=True)
+class FitRows:
+    """The fitted samples, float64: directions (n, 3), values (n, 3) f_r, weights (n,)
+    (the samples' weights times the extra weights)."""
+
+    wi: np.ndarray
+    wo: np.ndarray
+    values: np.ndarray
+    weight: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+    def every(self, step: int) -> FitRows:
+        """A regular subsample: every `step`-th row."""
+        sub = slice(None, None, step)
+        return FitRows(self.wi[sub], self.wo[sub], self.values[sub], self.weight[sub])
+
+    @property
+    def energy(self) -> float:
+        """The ngan loss of a zero fit: sum w (y cos_i)^2 / (3 sum w)."""
+        total = np.einsum("i,ij,ij->", self.weight * self.wi[:, 2] ** 2, self.values, self.values)
+        return float(total / (3.0 * self.weight.sum()))
+
+
+def fit_rows(samples, extra_weights, cutoff_deg: float, material: str) -> FitRows:
+    """The rows of `samples` that a fit uses (`fitted_mask`), extra weights multiplied in."""
+    n_total = len(samples.values)
+    if extra_weights is not None:
+        extra_weights = np.asarray(extra_weights, dtype=np.float64)
+        if extra_weights.shape != (n_total,) or not np.all(np.isfinite(extra_weights)):
+            raise InvalidParameterError(
+                f"weights must be {n_total} finite numbers (one per sample), got shape "
+                f"{extra_weights.shape}"
+            )
+        if np.any(extra_weights < 0):
+            raise InvalidParameterError("weights must be >= 0")
+    mask = fitted_mask(samples, extra_weights, cutoff_deg)
+    if not mask.any():
+        raise FitError(
+            f"{material}: no samples left to fit after masking ({n_total} samples; missing "
+            f"values, below-horizon directions and theta beyond {cutoff_deg:g} deg removed)"
+        )
+    index = None if mask.all() else np.flatnonzero(mask)
+
+    def fitted(a) -> np.ndarray:
+        a = np.asarray(a, dtype=np.float64)
+        return a if index is None else np.take(a, index, axis=0)
+
+    weight = fitted(samples.weights)
+    if extra_weights is not None:
+        weight = weight * fitted(extra_weights)
+    if not np.isfinite(weight.sum()):
+        raise InvalidParameterError(
+            f"{material}: the sample weights overflow (their sum is not finite)"
+        )
+    return FitRows(fitted(samples.wi), fitted(samples.wo), fitted(samples.values), weight)

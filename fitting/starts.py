@@ -1,0 +1,128 @@
+"""Starting parameters for a fit: the deterministic data-driven start, and seeded ones.
+
+From the fitted samples alone (no randomness):
+1. diffuse level: per channel, the weighted median of f_r over the samples with large
+   theta_h (50 to 90 degrees; the farthest 20 % of samples from the peak if there are
+   none), times pi -> kd;
+2. peak: the excess e = f_r - kd/pi (luminance) averaged over the samples nearest the
+   specular peak (smallest theta_h) -> peak height P;
+3. width: a weighted straight-line fit of log e against the lobe's own coordinate, over
+   the samples where e > P/20 -- log(n.h) (Blinn-Phong) or log(r.wo) (Phong), slope =
+   exponent; -tan^2(theta_h) (Torrance-Sparrow), slope = 1/roughness^2;
+4. ks from P and the lobe's peak value at that shape.
+Values are clipped into safe ranges; a flat (lobe-free) data set gets a broad lobe and a
+small ks. Data sets larger than INIT_SAMPLES are read through a regular subsample (every
+k-th sample), which leaves the start's quality unchanged and its cost bounded.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from brdf import BRDFModel
+
+_SMALL_ALBEDO = 1e-3
+INIT_SAMPLES = 65536
+"""At most about this many samples (a regular subsample) enter the start."""
+
+
+def _weighted_median(x: np.ndarray, w: np.ndarray) -> float:
+    order = np.argsort(x)
+    cw = np.cumsum(w[order])
+    if cw[-1] <= 0:
+        return float(np.median(x))
+    return float(x[order][np.searchsorted(cw, 0.5 * cw[-1])])
+
+
+def initial_params(
+    model: BRDFModel, wi: np.ndarray, wo: np.ndarray, values: np.ndarray, weights: np.ndarray
+) -> dict[str, np.ndarray]:
+    """Starting physical parameters (float64 numpy) for `model` on the fitted samples."""
+    names = set(model.parameter_names)
+    if len(values) > INIT_SAMPLES:
+        every = slice(None, None, -(-len(values) // INIT_SAMPLES))
+        wi, wo, values, weights = wi[every], wo[every], values[every], weights[every]
+    h = wi + wo
+    h /= np.linalg.norm(h, axis=-1, keepdims=True)
+    cos_h = np.clip(h[:, 2], 1e-12, 1.0)
+    theta_h = np.arccos(cos_h)
+    w = np.where(weights > 0, weights, 0.0)
+
+    far = theta_h >= np.deg2rad(50.0)
+    if far.sum() < max(10, len(theta_h) // 100):
+        far = theta_h >= np.quantile(theta_h, 0.8)
+    diffuse = np.array([_weighted_median(values[far, c], w[far]) for c in range(3)])
+    diffuse = np.maximum(diffuse, 0.0)
+    params: dict[str, np.ndarray] = {}
+    if "kd" in names:
+        params["kd"] = np.maximum(np.pi * diffuse, _SMALL_ALBEDO)
+    if names <= {"kd"}:
+        return params
+
+    excess_rgb = values - diffuse
+    excess = excess_rgb.mean(axis=1)
+    near = theta_h <= np.quantile(theta_h, 0.002)
+    peak_rgb = np.maximum(excess_rgb[near].mean(axis=0), 0.0)
+    peak = float(peak_rgb.mean())
+
+    slope = np.nan
+    if peak > 0:
+        lobe = (excess > peak / 20.0) & (theta_h < np.deg2rad(75.0))
+        if "exponent" in names:
+            if model.name == "phong":
+                r_wo = -wi[:, 0] * wo[:, 0] - wi[:, 1] * wo[:, 1] + wi[:, 2] * wo[:, 2]
+                coord = np.log(np.clip(r_wo, 1e-12, 1.0))
+            else:
+                coord = np.log(cos_h)
+        else:
+            coord = -(np.tan(theta_h) ** 2)
+        lobe &= np.isfinite(coord)
+        if lobe.sum() >= 3 and np.ptp(coord[lobe]) > 0:
+            x, y, ww = coord[lobe], np.log(excess[lobe]), w[lobe] + 1e-300
+            xm, ym = np.average(x, weights=ww), np.average(y, weights=ww)
+            var = np.average((x - xm) ** 2, weights=ww)
+            if var > 0:
+                slope = np.average((x - xm) * (y - ym), weights=ww) / var
+
+    if "exponent" in names:
+        n = float(np.clip(slope, 1.0, 1e6)) if np.isfinite(slope) and slope > 0 else 10.0
+        params["exponent"] = np.asarray(n)
+        norm = (n + 2.0) / (2.0 * np.pi) if model.name == "phong" else (n + 8.0) / (8.0 * np.pi)
+    if "roughness" in names:
+        m = (
+            float(np.clip(1.0 / np.sqrt(slope), 0.005, 0.95))
+            if np.isfinite(slope) and slope > 0
+            else 0.3
+        )
+        params["roughness"] = np.asarray(m)
+        norm = 1.0 / (4.0 * np.pi * m * m)
+    if "f0" in names:
+        params["f0"] = np.asarray(0.5)
+    if "ks" in names:
+        ks = peak_rgb / norm if peak > 0 else np.zeros(3)
+        params["ks"] = np.maximum(ks, _SMALL_ALBEDO)
+    for p in model.parameters:  # any other parameter: its documented default
+        params.setdefault(p.name, np.full(p.shape, p.default))
+    return params
+
+
+def random_start(
+    model: BRDFModel, names: tuple[str, ...], base: Mapping, rng: np.random.Generator
+) -> dict[str, np.ndarray]:
+    """A seeded start: shape parameters drawn over their plausible ranges, albedos scaled."""
+    start = {}
+    for name in names:
+        p = model.parameter(name)
+        if name == "exponent":
+            start[name] = np.asarray(10 ** rng.uniform(0.0, 5.0))
+        elif name == "roughness":
+            start[name] = np.asarray(10 ** rng.uniform(-2.3, 0.0))
+        elif name == "f0":
+            start[name] = np.asarray(rng.uniform(0.02, 0.98))
+        elif p.colour:
+            start[name] = np.asarray(base[name]) * np.exp(rng.normal(0.0, 0.5, size=3))
+        else:
+            start[name] = np.asarray(base[name]) * np.exp(rng.normal(0.0, 0.5))
+    return start

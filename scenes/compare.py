@@ -1,0 +1,264 @@
+"""Render a reference and its fitted models side by side: images, figures and error tables."""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from brdf.errors import DataFormatError, InvalidParameterError, OutputError
+from brdf.outputs import write_text_atomic
+from brdf.registry import get_model
+
+from .images import REFERENCE_LABEL, image_errors, write_exr, write_png, write_side_by_side
+from .plugins import model_bsdf_dict
+from .render import Reference, render, resolve_reference
+from .scene_defs import DEFAULT_SCENE, parse_scene_list
+from .settings import RenderSettings
+
+DEFAULT_COMPARE_SETTINGS = RenderSettings(16, (128, 128), 0)
+
+
+@dataclass(frozen=True)
+class FitToRender:
+    """One fitted model to render: its label in outputs, model name, Mitsuba dict, record."""
+
+    label: str
+    model: str
+    bsdf: Mapping
+    record: Mapping = field(repr=False)
+
+
+def select_fits(
+    records: Sequence[Mapping], names: Sequence[str], models: Sequence[str] | None = None
+) -> list[FitToRender]:
+    """The records of the first of `names` with records (restricted to `models`, in order).
+
+    Labels are model names; several records of one model are told apart by their metric
+    (``model[metric]``). Raises `InvalidParameterError` when the material or a requested model
+    has no record, naming what the records do have.
+    """
+    names = list(names)
+    material = next((n for n in names if any(r.get("material") == n for r in records)), None)
+    if material is None:
+        have = sorted({str(r.get("material")) for r in records})
+        raise InvalidParameterError(
+            f"params have no record of material {' or '.join(map(repr, names))} "
+            f"(materials present: {', '.join(have) or 'none'})"
+        )
+    rows = [r for r in records if r.get("material") == material]
+    wanted = (
+        [get_model(m).name for m in models]
+        if models
+        else list(dict.fromkeys(r["model"] for r in rows))
+    )
+    fits: list[FitToRender] = []
+    for model_name in wanted:
+        matching = [r for r in rows if r.get("model") == model_name]
+        if not matching:
+            have = sorted({str(r.get("model")) for r in rows})
+            raise InvalidParameterError(
+                f"params have no {model_name!r} record for material {material!r} "
+                f"(models present: {', '.join(have)})"
+            )
+        for record in matching:
+            label = (
+                model_name if len(matching) == 1 else f"{model_name}[{record.get('metric', '?')}]"
+            )
+            try:
+                bsdf = model_bsdf_dict(model_name, record["params"])
+            except (KeyError, TypeError) as exc:
+                raise DataFormatError(
+                    f"params record {material!r}/{model_name!r} has no usable 'params' ({exc})"
+                ) from exc
+            fits.append(FitToRender(label, model_name, bsdf, record))
+    labels = [f.label for f in fits]
+    duplicated = sorted({x for x in labels if labels.count(x) > 1})
+    if duplicated:
+        raise DataFormatError(
+            f"params have several records for material {material!r} that cannot be told apart: "
+            f"{', '.join(duplicated)}"
+        )
+    return fits
+
+
+# --- The comparison ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Result of `compare`: one error record per (material, model, scene) and written paths."""
+
+    errors: tuple[Mapping, ...]
+    paths: tuple[Path, ...]
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+
+
+def _json_number(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+def _error_record(ref: Reference, fit: FitToRender, scene: str, errors, seconds, settings):
+    return {
+        "material": ref.material,
+        "model": fit.model,
+        "label": fit.label,
+        "scene": scene,
+        "rmse": errors["rmse"],
+        "psnr": _json_number(errors["psnr"]),
+        "relative_l2": errors["relative_l2"],
+        "peak": errors["peak"],
+        "spp": settings.spp,
+        "seed": settings.seed,
+        "resolution": list(settings.resolution),
+        "render_s": round(seconds[fit.label], 4),
+        "reference_render_s": round(seconds[REFERENCE_LABEL], 4),
+        "fit_status": fit.record.get("status"),
+        "metric": fit.record.get("metric"),
+        "reference": ref.source,
+    }
+
+
+def compare(
+    reference: str | os.PathLike | Reference,
+    records: Sequence[Mapping],
+    scenes: Sequence[str] | str = (DEFAULT_SCENE,),
+    *,
+    models: Sequence[str] | None = None,
+    settings: RenderSettings = DEFAULT_COMPARE_SETTINGS,
+    out_dir: str | os.PathLike,
+    exposure: float = 0.0,
+    progress: bool = True,
+    force: bool = True,
+) -> Comparison:
+    """Render `reference` and its fitted models in `scenes`; write images, figures and errors.
+
+    `records` are params.json records (`fitting.read_params`). Everything is validated and
+    rendered before the first file is written, so a failure leaves no output. Writes, under
+    `out_dir/<material>/`: ``<scene>.<label>.exr`` and ``.png`` for the reference and each
+    model, ``<scene>.compare.png`` (side by side), and `out_dir/errors.json` + ``errors.md``.
+    Reference and fits share the settings' seed and spp.
+    """
+    scene_names = parse_scene_list(scenes)
+    ref = resolve_reference(reference)
+    fits = select_fits(records, ref.names, models)
+    out = Path(out_dir)
+    material_dir = out / _safe(ref.material)
+    labels = [REFERENCE_LABEL] + [f.label for f in fits]
+    if not force:
+        targets = [material_dir / f"{s}.{_safe(lab)}.{ext}" for s in scene_names
+                   for lab in labels for ext in ("exr", "png")]  # fmt: skip
+        targets += [material_dir / f"{s}.compare.png" for s in scene_names]
+        existing = [str(t) for t in [*targets, out / "errors.json"] if t.exists()]
+        if existing:
+            raise OutputError(f"{existing[0]}: already exists (use --force to replace it)")
+    from tqdm import tqdm
+
+    bsdfs = {REFERENCE_LABEL: ref.bsdf, **{f.label: f.bsdf for f in fits}}
+    images: dict[tuple[str, str], np.ndarray] = {}
+    errors: list[dict] = []
+    show = progress and _is_terminal()
+    with tqdm(total=len(scene_names) * len(labels), disable=not show, desc="render", unit="img",
+              leave=False) as bar:  # fmt: skip
+        for scene_name in scene_names:
+            seconds: dict[str, float] = {}
+            for label in labels:
+                bar.set_postfix_str(f"{scene_name}: {label}")
+                start = time.perf_counter()
+                images[scene_name, label] = render(
+                    scene_name, bsdfs[label], spp=settings.spp, resolution=settings.resolution,
+                    seed=settings.seed,
+                )  # fmt: skip
+                seconds[label] = time.perf_counter() - start
+                bar.update(1)
+            reference_image = images[scene_name, REFERENCE_LABEL]
+            for f in fits:
+                e = image_errors(reference_image, images[scene_name, f.label])
+                errors.append(_error_record(ref, f, scene_name, e, seconds, settings))
+    paths = _write_comparison(out, material_dir, ref, fits, scene_names, images, errors,
+                              settings, exposure, force)  # fmt: skip
+    return Comparison(tuple(errors), tuple(paths))
+
+
+def _is_terminal() -> bool:
+    import sys
+
+    return sys.stderr.isatty()
+
+
+def _write_comparison(out, material_dir, ref, fits, scene_names, images, errors, settings,
+                      exposure, force) -> list[Path]:  # fmt: skip
+    try:
+        material_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{out}: cannot create the output directory ({exc.strerror})") from exc
+    paths: list[Path] = []
+    width, height = settings.resolution
+    for (scene_name, label), image in images.items():
+        exr_path = material_dir / f"{scene_name}.{_safe(label)}.exr"
+        png_path = material_dir / f"{scene_name}.{_safe(label)}.png"
+        write_exr(exr_path, image, force=force)
+        write_png(png_path, image, exposure=exposure, force=force)
+        paths += [exr_path, png_path]
+    for scene_name in scene_names:
+        figure_path = material_dir / f"{scene_name}.compare.png"
+        scene_errors = {e["label"]: e for e in errors if e["scene"] == scene_name}
+        write_side_by_side(
+            figure_path,
+            images[scene_name, REFERENCE_LABEL],
+            {f.label: images[scene_name, f.label] for f in fits},
+            {label: {**e, "psnr": math.inf if e["psnr"] is None else e["psnr"]}
+             for label, e in scene_errors.items()},
+            title=f"{ref.material} - {scene_name} ({width}x{height}, {settings.spp} spp, "
+            f"seed {settings.seed})",
+            exposure=exposure,
+            force=force,
+        )  # fmt: skip
+        paths.append(figure_path)
+    return paths + write_errors(out, errors, force=force)
+
+
+def errors_markdown(errors: Sequence[Mapping]) -> str:
+    """Markdown tables of error records, one per (material, scene), models ranked by PSNR."""
+    lines = ["# Render errors", "", "Linear images; PSNR peak = max of the reference image.", ""]
+    groups: dict[tuple[str, str], list[Mapping]] = {}
+    for e in errors:
+        groups.setdefault((e["material"], e["scene"]), []).append(e)
+    for (material, scene), rows in groups.items():
+        lines += [
+            f"## {material} / {scene}",
+            "",
+            "| rank | model | PSNR (dB) | RMSE | rel. L2 |",
+            "|---:|---|---:|---:|---:|",
+        ]
+        ranked = sorted(rows, key=lambda e: -(e["psnr"] if e["psnr"] is not None else math.inf))
+        for rank, e in enumerate(ranked, start=1):
+            p = "inf" if e["psnr"] is None else f"{e['psnr']:.2f}"
+            lines.append(
+                f"| {rank} | {e['label']} | {p} | {e['rmse']:.4g} | {e['relative_l2']:.4f} |"
+            )
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_errors(
+    out_dir: str | os.PathLike, errors: Sequence[Mapping], *, force: bool = True
+) -> list[Path]:
+    """Write `out_dir/errors.json` (sort_keys) and `errors.md`; return the paths."""
+    import json
+
+    out = Path(out_dir)
+    json_path, md_path = out / "errors.json", out / "errors.md"
+    write_text_atomic(
+        json_path, json.dumps(list(errors), indent=2, sort_keys=True) + "\n", force=force
+    )
+    write_text_atomic(md_path, errors_markdown(errors), force=force)
+    return [json_path, md_path]

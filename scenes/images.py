@@ -1,0 +1,198 @@
+"""Image files and image errors: EXR/PNG I/O, tone mapping, error metrics, side-by-side figures.
+
+Images are (H, W, 3) float32 linear RGB. Error metrics are computed on the linear images over
+all pixels and channels (background included, it is black in both):
+
+- ``rmse = sqrt(mean((test - ref)^2))``
+- ``psnr = 20 log10(peak / rmse)`` dB with ``peak = max(ref)`` (the reference's brightest
+  linear value; +inf when the images are equal)
+- ``relative_l2 = ||test - ref||_2 / ||ref||_2``
+
+PNGs are tone-mapped by a fixed exposure (``value * 2**exposure``, default exposure 0, so
+linear 1.0 is white), clipped to [0, 1] and encoded with the sRGB transfer curve; the scenes
+are lit so that a white diffuse sphere peaks near 1.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+
+import numpy as np
+
+from brdf.errors import DataFormatError, InvalidParameterError
+from brdf.outputs import atomic_output
+
+REFERENCE_LABEL = "reference"
+
+
+def _check_image(image: np.ndarray) -> np.ndarray:
+    array = np.asarray(image)
+    if array.ndim != 3 or array.shape[2] != 3:
+        raise InvalidParameterError(f"image must have shape (H, W, 3), got {array.shape}")
+    return np.ascontiguousarray(array, dtype=np.float32)
+
+
+def write_exr(path: str | os.PathLike, image: np.ndarray, *, force: bool = True) -> None:
+    """Write an (H, W, 3) float32 linear RGB image as OpenEXR (ZIP, lossless), atomically."""
+    import OpenEXR
+
+    pixels = _check_image(image)
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    with atomic_output(path, force=force) as tmp:
+        with OpenEXR.File(header, {"RGB": pixels}) as exr:
+            exr.write(str(tmp))
+
+
+def read_exr(path: str | os.PathLike) -> np.ndarray:
+    """Read an RGB OpenEXR file as (H, W, 3) float32; `DataFormatError` when unreadable."""
+    import OpenEXR
+
+    try:
+        with OpenEXR.File(str(path)) as exr:
+            channels = exr.channels()
+            if "RGB" in channels:
+                pixels = channels["RGB"].pixels
+            else:
+                pixels = np.stack([channels[c].pixels for c in "RGB"], axis=-1)
+    except (OSError, RuntimeError, KeyError, ValueError) as exc:
+        raise DataFormatError(f"{path}: not a readable RGB OpenEXR image ({exc})") from exc
+    return np.asarray(pixels, dtype=np.float32)
+
+
+def tone_map(image: np.ndarray, *, exposure: float = 0.0) -> np.ndarray:
+    """8-bit sRGB of a linear image: scale by 2**exposure, clip to [0, 1], sRGB curve."""
+    x = np.clip(np.nan_to_num(_check_image(image), nan=0.0) * 2.0**exposure, 0.0, 1.0)
+    srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+    return np.round(srgb * 255.0).astype(np.uint8)
+
+
+def write_png(
+    path: str | os.PathLike, image: np.ndarray, *, exposure: float = 0.0, force: bool = True
+) -> None:
+    """Write the tone-mapped PNG of a linear image, atomically."""
+    import matplotlib.image
+
+    with atomic_output(path, force=force) as tmp:
+        matplotlib.image.imsave(tmp, tone_map(image, exposure=exposure), format="png")
+
+
+# --- Error metrics ----------------------------------------------------------------------------
+
+
+def _pair(reference: np.ndarray, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    ref = np.asarray(reference, dtype=np.float64)
+    img = np.asarray(image, dtype=np.float64)
+    if ref.shape != img.shape:
+        raise InvalidParameterError(f"image shapes differ: {ref.shape} vs {img.shape}")
+    return ref, img
+
+
+def rmse(reference: np.ndarray, image: np.ndarray) -> float:
+    """Root-mean-square difference over all pixels and channels (linear units)."""
+    ref, img = _pair(reference, image)
+    return float(np.sqrt(np.mean((img - ref) ** 2)))
+
+
+def psnr(reference: np.ndarray, image: np.ndarray, *, peak: float | None = None) -> float:
+    """20 log10(peak / rmse) in dB; peak defaults to max(reference); +inf for equal images."""
+    ref, _ = _pair(reference, image)
+    peak = float(np.max(ref)) if peak is None else float(peak)
+    error = rmse(reference, image)
+    if error == 0.0:
+        return math.inf
+    if peak <= 0.0:
+        raise InvalidParameterError(f"psnr needs a positive peak, got {peak}")
+    return float(20.0 * math.log10(peak / error))
+
+
+def relative_l2(reference: np.ndarray, image: np.ndarray) -> float:
+    """||image - reference||_2 / ||reference||_2 (inf for a black reference and a non-black image)."""
+    ref, img = _pair(reference, image)
+    diff = float(np.linalg.norm(img - ref))
+    norm = float(np.linalg.norm(ref))
+    if norm == 0.0:
+        return 0.0 if diff == 0.0 else math.inf
+    return diff / norm
+
+
+def image_errors(reference: np.ndarray, image: np.ndarray) -> dict[str, float]:
+    """rmse, psnr, relative_l2 and the peak used by psnr."""
+    return {
+        "rmse": rmse(reference, image),
+        "psnr": psnr(reference, image),
+        "relative_l2": relative_l2(reference, image),
+        "peak": float(np.max(reference)),
+    }
+
+
+# --- Side-by-side figure ----------------------------------------------------------------------
+
+
+def error_map(reference: np.ndarray, image: np.ndarray) -> np.ndarray:
+    """Per-pixel |image - reference| averaged over RGB, (H, W) float64, linear units."""
+    ref, img = _pair(reference, image)
+    return np.mean(np.abs(img - ref), axis=-1)
+
+
+def side_by_side_figure(
+    reference: np.ndarray,
+    images: Mapping[str, np.ndarray],
+    errors: Mapping[str, Mapping[str, float]],
+    *,
+    title: str = "",
+    exposure: float = 0.0,
+):
+    """Matplotlib figure: top row reference | each model, bottom row each model's error map.
+
+    The error maps share one colour scale (0 to the largest 99.5th percentile over the models)
+    and one colour bar; each model's RMSE / PSNR / relative L2 is printed above its image.
+    """
+    from matplotlib.figure import Figure
+
+    labels = list(images)
+    columns = 1 + len(labels)
+    fig = Figure(figsize=(2.6 * columns + 0.8, 5.6), layout="constrained")
+    axes = fig.subplots(2, columns, squeeze=False)
+    maps = {label: error_map(reference, images[label]) for label in labels}
+    vmax = max([float(np.percentile(m, 99.5)) for m in maps.values()] + [1e-6])
+    axes[0, 0].imshow(tone_map(reference, exposure=exposure))
+    axes[0, 0].set_title(f"{REFERENCE_LABEL}\npeak {float(np.max(reference)):.3g}", fontsize=9)
+    axes[1, 0].axis("off")
+    axes[1, 0].text(
+        0.0,
+        0.5,
+        "bottom row:\n|model - reference|\nmean over RGB,\nlinear radiance\n\nPSNR peak =\nreference max",
+        fontsize=8,
+        va="center",
+        transform=axes[1, 0].transAxes,
+    )
+    heat = None
+    for col, label in enumerate(labels, start=1):
+        e = errors[label]
+        axes[0, col].imshow(tone_map(images[label], exposure=exposure))
+        axes[0, col].set_title(
+            f"{label}\nRMSE {e['rmse']:.3g}  PSNR {e['psnr']:.1f} dB\nrel. L2 {e['relative_l2']:.3f}",
+            fontsize=8,
+        )
+        heat = axes[1, col].imshow(maps[label], cmap="inferno", vmin=0.0, vmax=vmax)
+        axes[1, col].set_title(f"error: {label}", fontsize=8)
+    for ax in axes.flat:
+        ax.set_xticks([])
+        ax.set_yticks([])
+    if heat is not None:
+        fig.colorbar(heat, ax=list(axes[1, 1:]), shrink=0.9, label="|error| (linear)")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def write_side_by_side(path: str | os.PathLike, *args, force: bool = True, **kwargs) -> None:
+    """`side_by_side_figure(*args, **kwargs)` saved as PNG at `path`, atomically."""
+    fig = side_by_side_figure(*args, **kwargs)
+    with atomic_output(path, force=force) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+
+
+# --- Reference and fits -----------------------------------------------------------------------

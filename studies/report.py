@@ -1,0 +1,309 @@
+"""The report: catalog materials -> synthesis -> fits -> plots -> renders -> index.md/index.html.
+
+`build_report` is the library entry point (`brdf-fit report` calls it with the same
+arguments). For each material it
+
+1. synthesises (or reads) the MERL table (`scenes.sources.load_table`) and takes every
+   `stride`-th cell per axis as the fitted samples;
+2. fits every requested model (`fitting.engine.fit`) and evaluates each fit under every
+   metric of `fitting.metrics` on the same samples (`metric_losses`);
+3. draws lobe plots in the plane of incidence and theta_h x theta_d slices (`fitting.plots`);
+4. renders the reference and each fit side by side (`scenes.render.compare`).
+
+A material whose stage raises is reported with its error; the others go on. Outputs (all
+written atomically, paths relative to `out_dir`): ``index.md``, ``index.html`` (self-contained:
+inline CSS, relative image links, no scripts), ``params.json/.csv/.md`` (as ``brdf-fit fit``
+writes them), ``metric_losses.json``, ``figures/*.png`` and ``renders/`` (as ``brdf-fit render``
+writes it, with one ``errors.json`` for all materials). Everything except the measured stage
+times is deterministic for a seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from brdf.checks import check_stride
+from brdf.errors import InvalidParameterError, OutputError
+from brdf.outputs import write_text_atomic
+from brdf.registry import MODELS, get_model
+from fitting import FitOptions, fit, write_tables
+from fitting.tables import params_rows
+from scenes import (
+    RenderSettings,
+    compare,
+    load_table,
+    parse_scene_list,
+    table_reference,
+    write_errors,
+)
+
+from . import plots
+from .page import Table, to_html, to_markdown
+from .report_figures import lobe_figure, save_figure, slice_figure
+from .report_model import (
+    DEFAULT_MATERIALS,
+    DEFAULT_REPORT_SETTINGS,
+    DEFAULT_SCENES,
+    DEFAULT_STRIDE,
+    LOBE_SCALES,
+    STAGES,
+    MaterialReport,
+    Report,
+    metric_losses,
+    package_versions,
+)
+from .report_page import document, safe_name, summary_text
+
+
+def _material_info(spec: str) -> tuple[str, str, str]:
+    """(name, family, description) of a catalog name or a data file."""
+    from scenes.catalog import CATALOG
+
+    if spec in CATALOG:
+        m = CATALOG[spec]
+        return m.name, m.family, m.description
+    path = Path(spec)
+    return path.name.removesuffix(".binary"), "measured", f"MERL table {spec}"
+
+
+def _check_materials(materials: Sequence[str]) -> tuple[str, ...]:
+    from scenes.catalog import get_material
+
+    checked = []
+    for spec in materials:
+        text = os.fspath(spec)
+        if text.lower().endswith(".binary"):
+            if not Path(text).is_file():
+                raise InvalidParameterError(f"material file {text}: no such file")
+        else:
+            get_material(text)  # UnknownNameError listing the catalog
+        checked.append(text)
+    if not checked:
+        raise InvalidParameterError("no material to report on")
+    if len(set(checked)) != len(checked):
+        raise InvalidParameterError(f"materials named twice in {', '.join(checked)}")
+    return tuple(checked)
+
+
+@dataclass(frozen=True)
+class ReportPlan:
+    """What the report does for every material: which models with which fit options, which
+    scenes with which render settings, the data's stride and bin position, the plot scales."""
+
+    models: tuple[str, ...]
+    options: FitOptions
+    scenes: tuple[str, ...]
+    settings: RenderSettings
+    stride: int
+    bin_position: str
+    lobe_scale: str
+    slice_scale: str
+
+    def __post_init__(self) -> None:
+        if not self.models:
+            raise InvalidParameterError("no model to fit")
+        check_stride(self.stride)
+        if self.lobe_scale not in LOBE_SCALES:
+            raise InvalidParameterError(
+                f"lobe scale {self.lobe_scale!r} (choose from {', '.join(LOBE_SCALES)})"
+            )
+        if self.slice_scale not in plots.SLICE_SCALES:
+            raise InvalidParameterError(
+                f"slice scale {self.slice_scale!r} (choose from {', '.join(plots.SLICE_SCALES)})"
+            )
+
+    def describe(self, specs: Sequence[str]) -> dict:
+        """The settings recorded in the report."""
+        return {
+            "materials": list(specs),
+            "models": list(self.models),
+            "metric": self.options.metric,
+            "fit_options": dataclasses.asdict(self.options),
+            "scenes": list(self.scenes),
+            "spp": self.settings.spp,
+            "resolution": list(self.settings.resolution),
+            "stride": self.stride,
+            "seed": self.settings.seed,
+            "bin_position": self.bin_position,
+            "lobe_scale": self.lobe_scale,
+            "slice_scale": self.slice_scale,
+        }
+
+
+def _report_material(spec: str, plan: ReportPlan, out: Path, bar) -> MaterialReport:
+    """Run the four stages for one material; a stage that raises is recorded, and the
+    stages that need its output are skipped."""
+    name, family, description = _material_info(spec)
+    stage_s: dict[str, float] = {}
+    errors: list[str] = []
+    figures: dict[str, str] = {}
+    fits: list = []
+    losses: dict[str, dict[str, float]] = {}
+    data: dict[str, object] = {}
+    render_errors: list[Mapping] = []
+
+    def run_stage(stage: str, work) -> bool:
+        bar.set_postfix_str(f"{name}: {stage}")
+        start = time.perf_counter()
+        try:
+            work()
+            return True
+        except Exception as exc:  # reported in the report; the other materials go on
+            errors.append(f"{stage}: {type(exc).__name__}: {exc}")
+            return False
+        finally:
+            stage_s[stage] = time.perf_counter() - start
+            bar.update(1)
+
+    def synthesis() -> None:
+        table = load_table(spec, bin_position=plan.bin_position, seed=plan.settings.seed)
+        data["table"] = table
+        data["samples"] = table.to_samples(bin_position=plan.bin_position, stride=plan.stride)
+        data["reference"] = (
+            table_reference(table, source=spec) if spec.lower().endswith(".binary") else spec
+        )
+
+    def fitting() -> None:
+        for model in plan.models:
+            result = fit(model, data["samples"], plan.options, material=name)
+            fits.append(result)
+            losses[result.model] = metric_losses(result.model, result.params, data["samples"])
+
+    def plotting() -> None:
+        figure_dir = out / "figures"
+        figure_dir.mkdir(exist_ok=True)
+        lobes = lobe_figure(
+            data["table"], fits, scale=plan.lobe_scale,
+            title=f"{name}: f_r cos(theta_i) in the plane of incidence",
+        )  # fmt: skip
+        slices = slice_figure(
+            data["table"], fits, scale=plan.slice_scale,
+            title=f"{name}: theta_h x theta_d slice at phi_d = 90 deg",
+        )  # fmt: skip
+        for kind, figure in (("lobes", lobes), ("slices", slices)):
+            path = figure_dir / f"{safe_name(name)}.{kind}.png"
+            save_figure(figure, path)
+            figures[kind] = path.relative_to(out).as_posix()
+
+    def rendering() -> None:
+        comparison = compare(
+            data["reference"], [f.to_record() for f in fits], list(plan.scenes),
+            models=[f.model for f in fits], settings=plan.settings, out_dir=out / "renders",
+            progress=False,
+        )  # fmt: skip
+        render_errors.extend(comparison.errors)
+        for path in comparison.paths:
+            if path.name.endswith(".compare.png"):
+                scene = path.name.removesuffix(".compare.png")
+                figures[f"render:{scene}"] = path.relative_to(out).as_posix()
+
+    if run_stage("synthesis", synthesis) and run_stage("fit", fitting):
+        run_stage("plots", plotting)
+        if plan.scenes:
+            run_stage("render", rendering)
+    return MaterialReport(
+        name, family, description, tuple(fits), losses, tuple(render_errors), figures, stage_s,
+        tuple(errors),
+    )  # fmt: skip
+
+
+def build_report(
+    materials: Sequence[str] | None = None,
+    *,
+    out_dir: str | os.PathLike,
+    models: Sequence[str] | None = None,
+    options: FitOptions | None = None,
+    scenes: Sequence[str] | str = DEFAULT_SCENES,
+    settings: RenderSettings = DEFAULT_REPORT_SETTINGS,
+    stride: int = DEFAULT_STRIDE,
+    bin_position: str = "centre",
+    lobe_scale: str = "both",
+    slice_scale: str = "cbrt",
+    progress: bool = True,
+) -> Report:
+    """Fit, plot and render `materials`; write `out_dir/index.md` and `out_dir/index.html`.
+
+    materials: catalog names or MERL .binary paths (default `DEFAULT_MATERIALS`). models:
+    registry names (default all, cheapest first). options: the fit options of every fit
+    (`fitting.FitOptions`; its metric is the fitted one). scenes: scene names (empty: no
+    renders). settings: spp, resolution (width, height) and seed of the renders (equal for
+    reference and fits; the seed also seeds the synthesis). stride: every `stride`-th MERL
+    cell per axis is fitted. lobe_scale: "linear", "log" or "both" (radial scale of the lobe
+    plots). slice_scale: "cbrt" or "log". Arguments are checked before any work; a material
+    failing later is reported in the report with its error. Existing files of the same name
+    in `out_dir` are replaced.
+    """
+    from tqdm import tqdm
+
+    t_start = time.perf_counter()
+    specs = _check_materials(DEFAULT_MATERIALS if materials is None else materials)
+    plan = ReportPlan(
+        tuple(get_model(m).name for m in (MODELS if models is None else models)),
+        options or FitOptions(), parse_scene_list(scenes) if scenes else (), settings,
+        stride, bin_position, lobe_scale, slice_scale,
+    )  # fmt: skip
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{out}: cannot create the report directory ({exc.strerror})") from exc
+    steps = len(STAGES) if plan.scenes else len(STAGES) - 1
+    reports: list[MaterialReport] = []
+    show = progress and sys.stderr.isatty()
+    with tqdm(total=len(specs) * steps + 1, desc="report", unit="stage", disable=not show,
+              leave=False) as bar:  # fmt: skip
+        for k, spec in enumerate(specs):
+            reports.append(_report_material(spec, plan, out, bar))
+            bar.update((k + 1) * steps - bar.n)  # stages skipped after a failure
+        bar.set_postfix_str("writing")
+        report = _write_report(out, reports, plan.describe(specs), t_start)
+        bar.update(1)
+    return report
+
+
+def _parameter_table(records: Sequence[Mapping]) -> Table:
+    header, rows = params_rows(records)
+    return Table(tuple(header), tuple(tuple(r) for r in rows))
+
+
+def _write_report(
+    out: Path, reports: Sequence[MaterialReport], settings: Mapping[str, object], t_start: float
+) -> Report:
+    files: list[str] = []
+    records = [f.to_record() for m in reports for f in m.fits]
+    parameter_table = None
+    if records:
+        write_tables(records, out)
+        parameter_table = _parameter_table(records)
+        files += ["params.json", "params.csv", "params.md"]
+    losses = [
+        {"material": m.material, "model": model, "metric_fitted": settings["metric"], **values}
+        for m in reports
+        for model, values in m.metric_losses.items()
+    ]
+    write_text_atomic(
+        out / "metric_losses.json", json.dumps(losses, indent=2, sort_keys=True) + "\n"
+    )
+    files.append("metric_losses.json")
+    render_errors = [e for m in reports for e in m.render_errors]
+    if render_errors:
+        write_errors(out / "renders", render_errors)
+        files += ["renders/errors.json", "renders/errors.md"]
+    versions = package_versions()
+    summary = summary_text(reports, metric=str(settings["metric"]), scenes=list(settings["scenes"]))
+    total_s = time.perf_counter() - t_start
+    blocks = document(
+        reports, settings=settings, versions=versions, summary=summary,
+        parameter_table=parameter_table, total_s=total_s, files=files,
+    )  # fmt: skip
+    index_md, index_html = out / "index.md", out / "index.html"
+    write_text_atomic(index_md, to_markdown(blocks))
+    write_text_atomic(index_html, to_html(blocks, title="BRDF fit report"))
+    return Report(out, index_md, index_html, tuple(reports), settings, versions, summary, total_s)

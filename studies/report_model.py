@@ -1,0 +1,158 @@
+"""The report's values (per material, whole report) and the numbers it computes: each
+fit under every metric, the best model, package versions."""
+
+from __future__ import annotations
+
+import math
+import platform
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+import numpy as np
+
+from brdf.registry import MODELS, get_model
+from fitting import fitted_mask
+from fitting.metrics import DEFAULT_GRAZING_CUTOFF_DEG, METRICS, check_metric, metric_residual
+from scenes.settings import RenderSettings
+
+DEFAULT_MATERIALS: tuple[str, ...] = (
+    "gold",
+    "chrome",
+    "red-plastic",
+    "gold-metallic-paint",
+    "red-fabric",
+    "white-diffuse",
+)
+"""One catalog material per family: metal, near-mirror, plastic, clear-coated paint, fabric,
+diffuse."""
+DEFAULT_SCENES: tuple[str, ...] = ("three-lights", "grazing")
+DEFAULT_STRIDE = 1
+DEFAULT_SPP = 64
+DEFAULT_RESOLUTION = (192, 192)
+DEFAULT_REPORT_SETTINGS = RenderSettings(DEFAULT_SPP, DEFAULT_RESOLUTION, 0)
+LOBE_SCALES = ("linear", "log", "both")
+STAGES = ("synthesis", "fit", "plots", "render")
+TIE_RTOL = 0.01
+"""A cheaper model within this relative distance of the lowest loss is marked best instead."""
+VERSIONED_PACKAGES = ("brdf-fit", "mitsuba", "drjit", "jax", "jaxlib", "optimistix", "numpy")
+SLICE_PHI_D_INDEX = 90
+"""phi_d bin of the slices: bin 90 of 180 covers [90, 91) degrees."""
+
+
+@dataclass(frozen=True)
+class MaterialReport:
+    """Everything the report shows for one material.
+
+    `fits` are the engine's results; `metric_losses` maps model -> metric -> loss of that fit
+    on the fitted samples; `render_errors` are `scenes.render.compare` records; `figures`
+    maps a figure kind ("lobes", "slices", "render:<scene>") to its path relative to the
+    report directory; `stage_s` the wall time of each stage (s); `errors` the stages that
+    raised, as "stage: Type: message".
+    """
+
+    material: str
+    family: str
+    description: str
+    fits: tuple = ()
+    metric_losses: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    render_errors: tuple[Mapping, ...] = ()
+    figures: Mapping[str, str] = field(default_factory=dict)
+    stage_s: Mapping[str, float] = field(default_factory=dict)
+    errors: tuple[str, ...] = ()
+
+    @property
+    def best_model(self) -> str | None:
+        """The model marked best: lowest fitted loss, ties (within TIE_RTOL) to the cheapest."""
+        return best_model(self.fits)
+
+
+@dataclass(frozen=True)
+class Report:
+    """The written report: its files, per-material results, settings, versions and summary."""
+
+    out_dir: Path
+    index_md: Path
+    index_html: Path
+    materials: tuple[MaterialReport, ...]
+    settings: Mapping[str, object]
+    versions: Mapping[str, str]
+    summary: str
+    total_s: float
+
+
+def evaluate_model(
+    model, params: Mapping[str, object], wi: np.ndarray, wo: np.ndarray
+) -> np.ndarray:
+    """f_r (..., 3) of `model` at `params` in float64, as numpy."""
+    import jax
+    import jax.numpy as jnp
+
+    model = get_model(model)
+    with jax.enable_x64(True):
+        p = {k: jnp.asarray(np.asarray(v, dtype=np.float64)) for k, v in params.items()}
+        value = model.eval(
+            p, jnp.asarray(wi, dtype=jnp.float64), jnp.asarray(wo, dtype=jnp.float64)
+        )
+        return np.asarray(value, dtype=np.float64)
+
+
+def metric_losses(
+    model,
+    params: Mapping[str, object],
+    samples,
+    *,
+    metrics: Sequence[str] = METRICS,
+    grazing_cutoff_deg: float = DEFAULT_GRAZING_CUTOFF_DEG,
+) -> dict[str, float]:
+    """Loss of `model` at `params` on `samples` under each metric (see `fitting.metrics`).
+
+    loss = sum over fitted samples and channels of r^2, r the metric's residual with root
+    weights sqrt(w) / sqrt(3 sum w): the value `fit` minimises and reports for its metric.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    mask = fitted_mask(samples, cutoff_deg=grazing_cutoff_deg)
+    wi, wo = np.asarray(samples.wi)[mask], np.asarray(samples.wo)[mask]
+    measured = np.asarray(samples.values)[mask]
+    weight = np.asarray(samples.weights)[mask]
+    fitted = evaluate_model(model, params, wi, wo)
+    root_w = np.sqrt(weight) / math.sqrt(3.0 * weight.sum()) if weight.size else weight
+    losses = {}
+    with jax.enable_x64(True):
+        for metric in metrics:
+            r = metric_residual(
+                check_metric(metric),
+                jnp.asarray(measured.T),  # channel-major (3, N)
+                jnp.asarray(fitted.T),
+                jnp.asarray(wi[:, 2]),
+                jnp.asarray(root_w),
+            )
+            losses[metric] = float(jnp.sum(r * r))
+    return losses
+
+
+def best_model(fits: Sequence) -> str | None:
+    """Name of the best non-failed fit: the lowest loss, or the cheapest model (registry order)
+    whose loss is within `TIE_RTOL` of it. None when every fit failed."""
+    usable = [f for f in fits if f.status != "failed" and math.isfinite(f.loss)]
+    if not usable:
+        return None
+    lowest = min(f.loss for f in usable)
+    order = list(MODELS)
+    close = [f for f in usable if f.loss <= lowest * (1.0 + TIE_RTOL) + 1e-300]
+    close.sort(key=lambda f: (order.index(f.model) if f.model in order else len(order), f.loss))
+    return close[0].model
+
+
+def package_versions(names: Sequence[str] = VERSIONED_PACKAGES) -> dict[str, str]:
+    """Installed version of each distribution (importlib.metadata), "not installed" if absent."""
+    found = {"python": platform.python_version()}
+    for name in names:
+        try:
+            found[name] = version(name)
+        except PackageNotFoundError:
+            found[name] = "not installed"
+    return found

@@ -1,0 +1,60 @@
+"""Commands that do no numerics answer at once: they import neither JAX, Mitsuba nor
+matplotlib (timings live in `brdf-fit bench`; this checks the cause)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from cli import COMMANDS
+
+HEAVY = ("jax", "mitsuba", "drjit", "matplotlib", "moderngl")
+PROBE = """
+import sys
+from cli import main
+try:
+    code = main({argv!r})
+except SystemExit as exc:
+    code = exc.code
+heavy = sorted(m for m in {heavy!r} if m in sys.modules)
+print(code, ",".join(heavy) or "-")
+"""
+
+
+def imported_by(argv: list[str]) -> tuple[int, str]:
+    probe = PROBE.format(argv=argv, heavy=HEAVY)
+    result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                            timeout=120)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    code, heavy = result.stdout.split()[-2:]
+    return int(code), heavy
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["--help"], ["models"], ["materials"], ["scenes"]] + [[c, "--help"] for c in COMMANDS],
+)
+def test_command_without_numerics_imports_nothing_heavy(argv):
+    code, heavy = imported_by(argv)
+    assert code == 0
+    assert heavy == "-"
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["fit", "gold", "--out-dir", "x", "--seed", "-1"],
+        ["fit", "gold", "--out-dir", "x", "--stride", "1000"],
+        ["render", "--reference", "gold", "--fit", "p.json", "--out-dir", "x", "--exposure", "nan"],
+        ["render", "--reference", "gold", "--fit", "p.json", "--out-dir", "x", "--spp", "0"],
+        ["fit", "gold", "--out-dir", "x", "--metric", "nope"],
+        ["synth", "gold", "--out", "x.binary", "--seed", "2.5"],
+        ["no-such-command"],
+    ],
+)
+def test_bad_argument_is_refused_before_anything_heavy(argv):
+    code, heavy = imported_by(argv)
+    assert code == 2
+    assert heavy == "-"

@@ -1,0 +1,258 @@
+"""The fitting engine: forms, transforms, masking, statuses, solvers, metrics, errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from brdf import MODELS
+from brdf.errors import FitError, InvalidParameterError, UnknownNameError
+from brdf.samples import Samples
+from fitting import SOLVERS, fit
+from fitting.separable import SEPARABLE_FORMS
+from fitting.transforms import model_transforms
+
+TRUTH = {
+    "lambert": {"kd": (0.6, 0.4, 0.2)},
+    "phong": {"kd": (0.5, 0.3, 0.2), "ks": (0.2, 0.3, 0.4), "exponent": 80.0},
+    "blinn-phong": {"kd": (0.5, 0.3, 0.2), "ks": (0.2, 0.3, 0.4), "exponent": 300.0},
+    "torrance-sparrow": {
+        "kd": (0.5, 0.3, 0.2),
+        "ks": (0.2, 0.3, 0.4),
+        "roughness": 0.15,
+        "f0": 0.3,
+    },
+}
+
+
+def _directions(rng, n):
+    v = rng.normal(size=(n, 3))
+    v[:, 2] = np.abs(v[:, 2])
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def scattered(name, n=6000, seed=0, params=None):
+    """Samples from the model itself: half uniform pairs, half near the mirror direction."""
+    rng = np.random.default_rng(seed)
+    wi, wo = _directions(rng, n), _directions(rng, n)
+    k = n // 2
+    near = wi[:k] * np.array([-1.0, -1.0, 1.0]) + 0.08 * rng.normal(size=(k, 3))
+    near[:, 2] = np.abs(near[:, 2])
+    wo[:k] = near / np.linalg.norm(near, axis=1, keepdims=True)
+    with jax.enable_x64(True):
+        p = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in (params or TRUTH[name]).items()}
+        values = np.asarray(MODELS[name].eval(p, jnp.asarray(wi), jnp.asarray(wo)))
+    return Samples(wi, wo, values, np.full(n, 1.0 / n), {"material": f"{name}-scattered"})
+
+
+def close(result, truth, rtol):
+    for k, v in truth.items():
+        np.testing.assert_allclose(result.params[k], v, rtol=rtol, atol=rtol * 1e-2, err_msg=k)
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_separable_form_matches_model_eval(name):
+    rng = np.random.default_rng(3)
+    wi, wo = _directions(rng, 500), _directions(rng, 500)
+    model = MODELS[name]
+    form = SEPARABLE_FORMS[name]
+    with jax.enable_x64(True):
+        p = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in model.default_params().items()}
+        expected = np.asarray(model.eval(p, jnp.asarray(wi), jnp.asarray(wo)))
+        value = np.broadcast_to(np.asarray(p["kd"]) / np.pi, expected.shape)
+        if form.lobe is not None:
+            feats = {k: jnp.asarray(v) for k, v in form.features(wi, wo).items()}
+            value = value + np.asarray(p["ks"]) * np.asarray(form.lobe(p, feats))[:, None]
+    np.testing.assert_allclose(value, expected, rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_transforms_round_trip_and_respect_ranges(name):
+    model = MODELS[name]
+    with jax.enable_x64(True):
+        for pname, tr in model_transforms(model).items():
+            p = model.parameter(pname)
+            values = np.array([max(p.lower, 1e-6) + 1e-3, p.default, min(p.upper, 1e5) * 0.999])
+            back = np.asarray(tr.to_physical(jnp.asarray(tr.to_unconstrained(values))))
+            np.testing.assert_allclose(back, values, rtol=1e-8)
+            extreme = np.asarray(tr.to_physical(jnp.array([-50.0, 0.0, 50.0])))
+            assert p.contains(extreme[1:]) and extreme[0] >= p.lower
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_fit_recovers_scattered_samples(name):
+    result = fit(name, scattered(name))
+    assert result.status == "converged", result.message
+    close(result, TRUTH[name], 1e-5)
+    assert result.loss < 1e-12 and result.rmse < 1e-6 and result.relative_error < 1e-5
+    assert result.restarts == 1 + 2 or name == "lambert"
+    assert result.restarts_agreed >= 1
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_fit_every_solver_recovers(solver):
+    result = fit("blinn-phong", scattered("blinn-phong"), solver=solver, restarts=0)
+    assert result.status == "converged", result.message
+    close(result, TRUTH["blinn-phong"], 1e-4)
+    assert result.extra["solver"] == solver
+
+
+@pytest.mark.parametrize("metric", ["log", "cbrt"])
+def test_fit_nonlinear_metrics_recover(metric):
+    result = fit("torrance-sparrow", scattered("torrance-sparrow"), metric=metric, restarts=0)
+    assert result.status == "converged", result.message
+    assert result.metric == metric
+    close(result, TRUTH["torrance-sparrow"], 1e-4)
+
+
+def test_fit_joint_search_agrees_with_projection():
+    data = scattered("phong", seed=1)
+    joint = fit("phong", data, projection=False, restarts=0)
+    projected = fit("phong", data, restarts=0)
+    assert joint.extra["projection"] is False and projected.extra["projection"] is True
+    close(joint, projected.params, 1e-4)
+
+
+@pytest.mark.parametrize("name", ["blinn-phong", "torrance-sparrow"])
+def test_fit_merging_grid_samples_is_exact(name):
+    from brdf.merl import MERLTable, grid_directions
+
+    wi, wo = grid_directions("centre")
+    with jax.enable_x64(True):
+        p = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in TRUTH[name].items()}
+        values = np.asarray(MODELS[name].eval(p, jnp.asarray(wi), jnp.asarray(wo)))
+    rng = np.random.default_rng(0)
+    values = values * (1 + 0.05 * rng.standard_normal(values.shape))
+    data = MERLTable(np.maximum(values, 0), {"material": "noisy"}).to_samples(stride=6)
+    merged = fit(name, data, restarts=0)
+    full = fit(name, data, restarts=0, compress=False)
+    assert merged.extra["solver_rows"] * 4 < full.extra["solver_rows"]
+    close(merged, full.params, 1e-7)
+    np.testing.assert_allclose([merged.loss, merged.rmse, merged.relative_error],
+                               [full.loss, full.rmse, full.relative_error], rtol=1e-8)  # fmt: skip
+
+
+def test_fit_float32_is_close_to_float64():
+    data = scattered("blinn-phong")
+    result = fit("blinn-phong", data, precision="float32", restarts=0)
+    assert result.status in ("converged", "max_steps")
+    close(result, TRUTH["blinn-phong"], 2e-2)
+
+
+def test_fit_missing_and_grazing_samples_never_enter():
+    data = scattered("blinn-phong", n=4000)
+    values = data.values.copy()
+    values[::7] = np.nan  # missing
+    grazing = np.degrees(np.arccos(data.wi[:, 2])) > 80
+    values[grazing] = 1e6  # garbage beyond the cut-off must not matter
+    dirty = Samples(data.wi, data.wo, values, data.weights, data.metadata)
+    result = fit("blinn-phong", dirty, restarts=0)
+    keep = np.isfinite(values).all(axis=1) & ~grazing
+    clean = fit("blinn-phong", data.subset(keep), restarts=0)
+    assert result.extra["n_samples"] == clean.extra["n_samples"]
+    close(result, clean.params, 1e-9)
+
+
+def test_fit_zero_extra_weights_equal_subset():
+    data = scattered("phong", n=4000)
+    weights = np.ones(len(data))
+    weights[: len(data) // 3] = 0.0
+    weighted = fit("phong", data, weights=weights, restarts=0)
+    subset = fit("phong", data.subset(weights > 0), restarts=0)
+    close(weighted, subset.params, 1e-9)
+
+
+def test_fit_black_data_is_finite_and_honest():
+    data = scattered("blinn-phong", params={"kd": 0.0, "ks": 0.0, "exponent": 10.0})
+    result = fit("torrance-sparrow", data)
+    assert result.status == "converged"
+    assert all(np.all(np.isfinite(v)) for v in result.params.values())
+    assert result.params["kd"] == (0.0, 0.0, 0.0) and result.params["ks"] == (0.0, 0.0, 0.0)
+    assert "not determined" in result.message
+    assert math.isfinite(result.relative_error)
+
+
+def test_fit_mirror_like_data_is_finite():
+    data = scattered("blinn-phong", params={"kd": 0.0, "ks": 0.9, "exponent": 1e6})
+    for name in ("phong", "blinn-phong", "torrance-sparrow"):
+        result = fit(name, data, restarts=1)
+        assert result.status in ("converged", "max_steps"), result.message
+        assert all(np.all(np.isfinite(v)) for v in result.params.values())
+        assert np.isfinite([result.loss, result.rmse, result.relative_error]).all()
+        MODELS[name].validate(result.params)
+
+
+def test_fit_standard_errors_cover_the_truth():
+    data = scattered("blinn-phong", n=8000)
+    rng = np.random.default_rng(5)
+    noisy = dataclasses.replace(
+        data, values=data.values * (1 + 0.02 * rng.standard_normal(data.values.shape))
+    )
+    result = fit("blinn-phong", noisy, standard_errors=True, restarts=0)
+    se = result.standard_errors
+    for k, v in TRUTH["blinn-phong"].items():
+        s = np.asarray(se[k])
+        assert np.all(np.isfinite(s)) and np.all(s > 0), k
+        assert np.all(np.abs(np.asarray(result.params[k]) - v) <= 5 * s), k
+
+
+def test_fit_is_deterministic_for_a_seed():
+    data = scattered("torrance-sparrow", seed=2)
+    a, b = fit("torrance-sparrow", data, seed=4), fit("torrance-sparrow", data, seed=4)
+    assert a.params == b.params and a.loss == b.loss
+
+
+def test_fit_result_record_has_contract_keys():
+    record = fit("phong", scattered("phong"), restarts=0).to_record()
+    for key in ("material", "model", "params", "metric", "loss", "rmse", "iterations", "time_s",
+                "status", "compile_s", "relative_error", "restarts", "bin_position"):  # fmt: skip
+        assert key in record
+    assert isinstance(record["params"]["kd"], list) and len(record["params"]["kd"]) == 3
+    assert isinstance(record["params"]["exponent"], float)
+
+
+@pytest.mark.parametrize(
+    "kwargs,error",
+    [
+        ({"metric": "l1"}, UnknownNameError),
+        ({"solver": "adam"}, UnknownNameError),
+        ({"precision": "float16"}, InvalidParameterError),
+        ({"grazing_cutoff_deg": 0.0}, InvalidParameterError),
+        ({"weights": np.ones(3)}, InvalidParameterError),
+        ({"restarts": -1}, InvalidParameterError),
+    ],
+)
+def test_fit_bad_arguments_raise_named_errors(kwargs, error):
+    with pytest.raises(error):
+        fit("phong", scattered("phong", n=200), **kwargs)
+
+
+def test_fit_empty_after_masking_raises():
+    data = scattered("phong", n=200)
+    empty = dataclasses.replace(data, values=np.full_like(data.values, np.nan))
+    with pytest.raises(FitError, match="no samples left"):
+        fit("phong", empty)
+
+
+def test_fit_unknown_model_raises():
+    with pytest.raises(UnknownNameError):
+        fit("ward", scattered("phong", n=200))
+
+
+@pytest.mark.parametrize(
+    "material", ["chrome", "black-obsidian", "red-fabric", "blue-metallic-paint"]
+)
+def test_fit_catalog_materials_cross_model_finite(material):
+    from scenes.sources import load_reflectance
+
+    name, samples = load_reflectance(material, stride=6)
+    for model in ("lambert", "phong", "blinn-phong", "torrance-sparrow"):
+        result = fit(model, samples, material=name, restarts=1)
+        assert result.status in ("converged", "max_steps"), (model, result.message)
+        assert np.isfinite([result.loss, result.rmse, result.relative_error]).all()
+        MODELS[model].validate(result.params)
