@@ -58,13 +58,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from brdf import get_model
     from fitting import enable_compilation_cache
-    from studies.tradeoff import (
-        DEFAULT_SWEEP,
-        QUICK_SWEEP,
-        run_tradeoff,
-        tradeoff_markdown,
-        write_tradeoff,
-    )
+    from studies.tradeoff import DEFAULT_SWEEP, QUICK_SWEEP, run_tradeoff
+    from studies.tradeoff_outputs import tradeoff_markdown, write_tradeoff
 
     model = get_model(args.model).name
     sweep = QUICK_SWEEP if args.quick else DEFAULT_SWEEP

@@ -183,16 +183,8 @@ def fit(
             polished.loss, polished.iterations + best.iterations, polished.params, polished.out
         )
 
-    outcome, reason = solve_outcome(best.out["result"])
-    solved = SolveOutcome(outcome, reason, exact=best.loss <= floor)
-    value_scale = math.pi * float(np.max(np.abs(rows.values)))
-    held = dict(best.out.get("held", {}))
-    status, message = fit_status(
-        solved, best.params, best.loss, model, options.max_steps, held, value_scale
-    )
-    if len(stages) > 1 and status == "converged":
-        message += f" (started from the variable-projection ngan fit, then {options.metric})"
     errors = None
+    status, message = _status(best, model, rows, stages, options, floor)
     if options.standard_errors and status != "failed":
         errors = _standard_errors(model, best.params, rows, options, dtype, runner)
     return FitResult(
@@ -211,20 +203,38 @@ def fit(
         restarts=len(runs),
         restarts_agreed=agreed,
         standard_errors=errors,
-        extra={
-            "bin_position": metadata.get("assumed_bin_position", metadata.get("bin_position")),
-            "solver": options.solver,
-            "max_steps": options.max_steps,
-            "n_samples": len(rows),
-            "grazing_cutoff_deg": float(options.grazing_cutoff_deg),
-            "precision": options.precision,
-            "projection": stages[0].projection,
-            "solver_rows": solver_rows(arrays[0]),
-            "search_thinning": thinning,
-            "seed": options.seed,
-            "scene": metadata.get("scene"),
-        },
+        extra=_record_extras(options, metadata, rows, stages, arrays, thinning),
     )
+
+
+def _status(best: _StartRun, model, rows: FitRows, stages, options: FitOptions, floor: float):
+    outcome, reason = solve_outcome(best.out["result"])
+    solved = SolveOutcome(outcome, reason, exact=best.loss <= floor)
+    value_scale = math.pi * float(np.max(np.abs(rows.values)))
+    held = dict(best.out.get("held", {}))
+    status, message = fit_status(
+        solved, best.params, best.loss, model, options.max_steps, held, value_scale
+    )
+    if len(stages) > 1 and status == "converged":
+        message += f" (started from the variable-projection ngan fit, then {options.metric})"
+    return status, message
+
+
+def _record_extras(options: FitOptions, metadata, rows, stages, arrays, thinning) -> dict:
+    """What params.json records beside the result: the options used and the data's shape."""
+    return {
+        "bin_position": metadata.get("assumed_bin_position", metadata.get("bin_position")),
+        "solver": options.solver,
+        "max_steps": options.max_steps,
+        "n_samples": len(rows),
+        "grazing_cutoff_deg": float(options.grazing_cutoff_deg),
+        "precision": options.precision,
+        "projection": stages[0].projection,
+        "solver_rows": solver_rows(arrays[0]),
+        "search_thinning": thinning,
+        "seed": options.seed,
+        "scene": metadata.get("scene"),
+    }
 
 
 def _standard_errors(model, params, rows: FitRows, options: FitOptions, dtype, runner) -> dict:

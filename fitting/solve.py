@@ -125,46 +125,28 @@ def data_energy(problem: Problem, data: Mapping) -> jnp.ndarray:
     return jnp.sum(r * r)
 
 
-def _solve(u0: dict, data: dict, problem: Problem) -> dict:
-    residual, transforms = residual_fn(problem)
-    if u0:
-        solver = problem.solver.build(normal_equations=problem.projection)
-        # The solvers see the residual relative to the data's own root mean square, so that
-        # J^T J is of order one against Levenberg-Marquardt's initial damping (1) whatever
-        # the data's brightness; the minimiser is unchanged.
-        energy = data_energy(problem, data)
-        scale = jnp.where(energy > 0, 1.0 / jnp.sqrt(jnp.where(energy > 0, energy, 1.0)), 1.0)
+def _optimise(residual, u0: dict, data: dict, problem: Problem):
+    """(u, steps, optimistix result) of the search from `u0`."""
+    solver = problem.solver.build(normal_equations=problem.projection)
+    # The solvers see the residual relative to the data's own root mean square, so that
+    # J^T J is of order one against Levenberg-Marquardt's initial damping (1) whatever the
+    # data's brightness; the minimiser is unchanged.
+    energy = data_energy(problem, data)
+    scale = jnp.where(energy > 0, 1.0 / jnp.sqrt(jnp.where(energy > 0, energy, 1.0)), 1.0)
 
-        def scaled(u, d):
-            return residual(u, d) * scale
+    def scaled(u, d):
+        return residual(u, d) * scale
 
-        if problem.solver.least_squares:
-            sol = optx.least_squares(
-                scaled, solver, u0, args=data, max_steps=problem.max_steps, throw=False
-            )
-        else:
-            sol = optx.minimise(
-                lambda u, d: 0.5 * jnp.sum(scaled(u, d) ** 2),
-                solver,
-                u0,
-                args=data,
-                max_steps=problem.max_steps,
-                throw=False,
-            )
-        u = sol.value
-        steps = sol.stats["num_steps"]
-        result = sol.result
+    budget = {"args": data, "max_steps": problem.max_steps, "throw": False}
+    if problem.solver.least_squares:
+        sol = optx.least_squares(scaled, solver, u0, **budget)
     else:
-        u, steps, result = u0, jnp.asarray(0), optx.RESULTS.successful
-    bound_gradient = {}
-    if problem.fixed:  # d loss / d (each held parameter), for the KKT check
+        sol = optx.minimise(lambda u, d: 0.5 * jnp.sum(scaled(u, d) ** 2), solver, u0, **budget)
+    return sol.value, sol.stats["num_steps"], sol.result
 
-        def loss_of_fixed(values):
-            r = residual(u, {**data, "fixed": values})
-            return jnp.sum(r * r)
 
-        bound_gradient = jax.grad(loss_of_fixed)(data["fixed"])
-    params = physical(transforms, u, data)
+def _losses(problem: Problem, params: dict, data: dict):
+    """(params with the closed-form albedos, loss, rmse, relative error) at `params`."""
     if problem.projection:
         kd, ks, b2 = albedos(problem, params, data)
         params = {**params, "kd": kd}
@@ -176,11 +158,28 @@ def _solve(u0: dict, data: dict, problem: Problem) -> dict:
         energy = data["energy"]
         rel = jnp.where(loss > 0, jnp.sqrt(loss / jnp.where(energy > 0, energy, 1.0)), 0.0)
         rel = jnp.where((energy > 0) | (loss == 0), rel, jnp.inf)
+        return params, loss, rmse, rel
+    fitted = model_values(problem, params, data)
+    r = metric_residual(problem.metric, data["values"], fitted, data["cos_i"], data["root_w"])
+    rmse, rel = error_measures(data["values"], fitted, data["cos_i"], data["weight"])
+    return params, jnp.sum(r * r), rmse, rel
+
+
+def _solve(u0: dict, data: dict, problem: Problem) -> dict:
+    residual, transforms = residual_fn(problem)
+    if u0:
+        u, steps, result = _optimise(residual, u0, data, problem)
     else:
-        fitted = model_values(problem, params, data)
-        r = metric_residual(problem.metric, data["values"], fitted, data["cos_i"], data["root_w"])
-        loss = jnp.sum(r * r)
-        rmse, rel = error_measures(data["values"], fitted, data["cos_i"], data["weight"])
+        u, steps, result = u0, jnp.asarray(0), optx.RESULTS.successful
+    bound_gradient = {}
+    if problem.fixed:  # d loss / d (each held parameter), for the KKT check
+
+        def loss_of_fixed(values):
+            r = residual(u, {**data, "fixed": values})
+            return jnp.sum(r * r)
+
+        bound_gradient = jax.grad(loss_of_fixed)(data["fixed"])
+    params, loss, rmse, rel = _losses(problem, physical(transforms, u, data), data)
     return {
         "u": u,
         "params": params,

@@ -13,6 +13,7 @@ From the fitted samples alone (no randomness):
 Values are clipped into safe ranges; a flat (lobe-free) data set gets a broad lobe and a
 small ks. Data sets larger than INIT_SAMPLES are read through a regular subsample (every
 k-th sample), which leaves the start's quality unchanged and its cost bounded.
+`initial_params` is one long function on purpose: it reads top to bottom as the four steps.
 """
 
 from __future__ import annotations

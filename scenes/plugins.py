@@ -18,6 +18,9 @@ pdf (n+1)/(2 pi) cos^n; Blinn-Phong, half vector with pdf_h (n+1)/(2 pi) (n.h)^n
 half vector with pdf_h D(h) (n.h); a half-vector pdf maps to wo by 1 / (4 wo.h). ``pdf`` is
 the same mixture density, so ``sample`` and ``pdf`` agree exactly.
 
+The plugin classes are defined inside `_plugin_classes` (one long function) because their base
+class, `mi.BSDF`, exists only once Mitsuba is loaded.
+
 The tabulated plugin looks up the nearest MERL bin (reference reader's index math, in Dr.Jit
 float32); missing (NaN or negative) cells render as 0; it samples the cosine hemisphere.
 """

@@ -207,74 +207,11 @@ def compute_usage(
     """
     _check(resolution, rays_per_pixel, light_samples, seed)
     mi = load_mitsuba()
-    import drjit as dr
-
     loaded, label = _load_scene(mi, scene, resolution)
-    shapes = list(loaded.shapes())
-    target = None
-    if object_id is not None:
-        matches = [s for s in shapes if s.id() == object_id]
-        if not matches:
-            raise InvalidParameterError(
-                f"{label}: no shape with id {object_id!r} (ids: {', '.join(s.id() for s in shapes)})"
-            )
-        target = matches[0]
-    elif len(shapes) != 1:
-        raise InvalidParameterError(
-            f"{label}: {len(shapes)} shapes; name the object to fit with object_id "
-            f"(ids: {', '.join(s.id() for s in shapes)})"
-        )
-    sensor = loaded.sensors()[0]
-    width, height = (int(v) for v in sensor.film().crop_size())
+    target = _target_shape(loaded, label, object_id)
     rng = np.random.default_rng(seed)
-
-    n_rays = width * height * rays_per_pixel
-    pixel = np.repeat(np.arange(width * height), rays_per_pixel)
-    px = (pixel % width + rng.random(n_rays)) / width
-    py = (pixel // width + rng.random(n_rays)) / height
-    ray, ray_weight = sensor.sample_ray(
-        0.0, 0.5, mi.Point2f(px.astype(np.float32), py.astype(np.float32)), mi.Point2f(0.5, 0.5)
-    )
-    si = loaded.ray_intersect(ray)
-    active = si.is_valid()
-    if target is not None:
-        active &= dr.eq(si.shape, mi.ShapePtr(target)) if hasattr(dr, "eq") else si.shape == target
-    wo_local = si.to_local(-ray.d)
-    coverage = _columns(ray_weight, n_rays).mean(axis=1) / rays_per_pixel
-    wo_np = _columns(wo_local, n_rays)
-    act_np = _mask(active, n_rays)
-
-    all_wi, all_wo, all_w, all_e = [], [], [], []
-    light_rgb = np.zeros(3)
-    for emitter in loaded.emitters():
-        delta = mi.has_flag(emitter.flags(), mi.EmitterFlags.Delta)
-        count = 1 if delta else int(light_samples)
-        for _ in range(count):
-            u = rng.random((2, n_rays)).astype(np.float32)
-            ds, spec = emitter.sample_direction(si, mi.Point2f(u[0], u[1]), active)
-            shadow = si.spawn_ray_to(ds.p)
-            visible = active & ~loaded.ray_test(shadow, active) & (ds.pdf > 0)
-            wi_local = si.to_local(ds.d)
-            wi_np = _columns(wi_local, n_rays)
-            spec_np = _columns(spec, n_rays)
-            keep = (
-                _mask(visible, n_rays)
-                & act_np
-                & (wi_np[:, 2] > 0)
-                & (wo_np[:, 2] > 0)
-                & np.all(np.isfinite(spec_np), axis=1)
-            )
-            scale = (wi_np[keep, 2] * coverage[keep] / count)[:, None]
-            rgb = spec_np[keep] * scale
-            light_rgb += rgb.sum(axis=0)
-            all_wi.append(wi_np[keep])
-            all_wo.append(wo_np[keep])
-            all_w.append(rgb.mean(axis=1))
-            all_e.append(coverage[keep] * np.mean(spec_np[keep], axis=1) ** 2 / count)
-    wi = np.concatenate(all_wi) if all_wi else np.zeros((0, 3))
-    wo = np.concatenate(all_wo) if all_wo else np.zeros((0, 3))
-    weight = np.concatenate(all_w) if all_w else np.zeros(0)
-    error = np.concatenate(all_e) if all_e else np.zeros(0)
+    hits = _camera_hits(mi, loaded, target, rays_per_pixel, rng)
+    wi, wo, weight, error, light_rgb = _light_pairs(mi, loaded, hits, light_samples, rng)
     positive = weight > 0
     wi, wo, weight, error = wi[positive], wo[positive], weight[positive], error[positive]
     if weight.size == 0 or not math.isfinite(float(weight.sum())):
@@ -288,7 +225,7 @@ def compute_usage(
     error_grid = accumulate_pairs(wi, wo, error)
     metadata = {
         "scene": label,
-        "resolution": [width, height],
+        "resolution": list(hits.film),
         "rays_per_pixel": int(rays_per_pixel),
         "light_samples": int(light_samples),
         "seed": int(seed),
@@ -299,6 +236,86 @@ def compute_usage(
     if keep_pairs:
         return SceneUsage(grid, light_rgb, metadata, wi, wo, weight, error_grid)
     return SceneUsage(grid, light_rgb, metadata, error_weights=error_grid)
+
+
+def _target_shape(loaded, label: str, object_id: str | None):
+    """The shape named `object_id`, or None when the scene has exactly one shape."""
+    shapes = list(loaded.shapes())
+    ids = ", ".join(s.id() for s in shapes)
+    if object_id is not None:
+        matches = [s for s in shapes if s.id() == object_id]
+        if not matches:
+            raise InvalidParameterError(f"{label}: no shape with id {object_id!r} (ids: {ids})")
+        return matches[0]
+    if len(shapes) != 1:
+        raise InvalidParameterError(
+            f"{label}: {len(shapes)} shapes; name the object to fit with object_id (ids: {ids})"
+        )
+    return None
+
+
+@dataclass(frozen=True, eq=False)
+class _CameraHits:
+    """Where the camera's rays meet the object: the surface interactions, the view direction
+    in the local frame (n, 3), which rays hit it (n,), and each ray's share of its pixel."""
+
+    si: object
+    wo: np.ndarray
+    active: object
+    hit: np.ndarray
+    coverage: np.ndarray
+    film: tuple[int, int]
+
+
+def _camera_hits(mi, loaded, target, rays_per_pixel: int, rng) -> _CameraHits:
+    import drjit as dr
+
+    sensor = loaded.sensors()[0]
+    width, height = (int(v) for v in sensor.film().crop_size())
+    n_rays = width * height * rays_per_pixel
+    pixel = np.repeat(np.arange(width * height), rays_per_pixel)
+    px = (pixel % width + rng.random(n_rays)) / width
+    py = (pixel // width + rng.random(n_rays)) / height
+    ray, ray_weight = sensor.sample_ray(
+        0.0, 0.5, mi.Point2f(px.astype(np.float32), py.astype(np.float32)), mi.Point2f(0.5, 0.5)
+    )
+    si = loaded.ray_intersect(ray)
+    active = si.is_valid()
+    if target is not None:
+        active &= dr.eq(si.shape, mi.ShapePtr(target)) if hasattr(dr, "eq") else si.shape == target
+    coverage = _columns(ray_weight, n_rays).mean(axis=1) / rays_per_pixel
+    wo = _columns(si.to_local(-ray.d), n_rays)
+    return _CameraHits(si, wo, active, _mask(active, n_rays), coverage, (width, height))
+
+
+def _light_pairs(mi, loaded, hits: _CameraHits, light_samples: int, rng):
+    """(wi, wo, contribution weight, error weight, light RGB total) over every emitter's
+    visible samples at the camera hits."""
+    n_rays = len(hits.wo)
+    all_wi, all_wo, all_w, all_e = [], [], [], []
+    light_rgb = np.zeros(3)
+    for emitter in loaded.emitters():
+        delta = mi.has_flag(emitter.flags(), mi.EmitterFlags.Delta)
+        count = 1 if delta else int(light_samples)
+        for _ in range(count):
+            u = rng.random((2, n_rays)).astype(np.float32)
+            ds, spec = emitter.sample_direction(hits.si, mi.Point2f(u[0], u[1]), hits.active)
+            shadow = hits.si.spawn_ray_to(ds.p)
+            visible = hits.active & ~loaded.ray_test(shadow, hits.active) & (ds.pdf > 0)
+            wi_np = _columns(hits.si.to_local(ds.d), n_rays)
+            spec_np = _columns(spec, n_rays)
+            keep = _mask(visible, n_rays) & hits.hit & (wi_np[:, 2] > 0) & (hits.wo[:, 2] > 0)
+            keep &= np.all(np.isfinite(spec_np), axis=1)
+            rgb = spec_np[keep] * (wi_np[keep, 2] * hits.coverage[keep] / count)[:, None]
+            light_rgb += rgb.sum(axis=0)
+            all_wi.append(wi_np[keep])
+            all_wo.append(hits.wo[keep])
+            all_w.append(rgb.mean(axis=1))
+            all_e.append(hits.coverage[keep] * np.mean(spec_np[keep], axis=1) ** 2 / count)
+    if not all_wi:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), light_rgb
+    return (np.concatenate(all_wi), np.concatenate(all_wo), np.concatenate(all_w),
+            np.concatenate(all_e), light_rgb)  # fmt: skip
 
 
 def accumulate_pairs(wi: np.ndarray, wo: np.ndarray, weight: np.ndarray) -> np.ndarray:
@@ -379,51 +396,11 @@ def load_usage(scene: str | os.PathLike | SceneUsage, **options) -> SceneUsage:
     return compute_usage(text, **options)
 
 
-# --- Plot -------------------------------------------------------------------------------------
-
-
-def plot_usage(usage: SceneUsage, ax):
-    """theta_half x theta_diff marginal (summed over phi_diff) on a log colour scale; returns ax.
-
-    Axes in degrees at the cells' centres (theta_half's bins are non-uniform: the image is
-    drawn on the true bin edges). Cells with no usage are left blank.
-    """
-    from matplotlib.colors import LogNorm
-
-    marginal = usage.marginal()
-    edges_h = np.degrees((np.arange(MERL_SHAPE[0] + 1) / MERL_SHAPE[0]) ** 2 * (math.pi / 2))
-    edges_d = np.linspace(0.0, 90.0, MERL_SHAPE[1] + 1)
-    positive = marginal[marginal > 0]
-    masked = np.ma.masked_less_equal(marginal, 0.0)
-    vmin = float(positive.min()) if positive.size else 1e-12
-    vmax = float(positive.max()) if positive.size else 1.0
-    mesh = ax.pcolormesh(
-        edges_d, edges_h, masked, norm=LogNorm(vmin=vmin, vmax=max(vmax, vmin * 10)), cmap="viridis"
-    )
-    ax.set_xlabel("theta_diff (deg)")
-    ax.set_ylabel("theta_half (deg)")
-    ax.set_title(f"usage of {usage.scene} (sum over phi_diff, log scale)", fontsize=9)
-    ax.figure.colorbar(mesh, ax=ax, label="fraction of image contribution")
-    return ax
-
-
-def write_usage_plot(usage: SceneUsage, path: str | os.PathLike, *, force: bool = True) -> None:
-    """`plot_usage` saved as PNG at `path`, atomically."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(5.2, 4.2), layout="constrained")
-    plot_usage(usage, fig.subplots())
-    with atomic_output(path, force=force) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
-
-
 __all__ = [
     "SceneUsage",
     "accumulate_pairs",
     "compute_usage",
     "load_usage",
-    "plot_usage",
     "read_usage",
     "write_usage",
-    "write_usage_plot",
 ]

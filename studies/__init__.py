@@ -32,7 +32,7 @@ _EXPORTS = {
     "scene_study": "scene_study",
     "TradeoffPoint": "tradeoff",
     "run_tradeoff": "tradeoff",
-    "write_tradeoff": "tradeoff",
+    "write_tradeoff": "tradeoff_outputs",
     "pareto_front": "tradeoff",
     "BenchRecord": "bench",
     "run_bench": "bench",

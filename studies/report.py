@@ -15,7 +15,8 @@ written atomically, paths relative to `out_dir`): ``index.md``, ``index.html`` (
 inline CSS, relative image links, no scripts), ``params.json/.csv/.md`` (as ``brdf-fit fit``
 writes them), ``metric_losses.json``, ``figures/*.png`` and ``renders/`` (as ``brdf-fit render``
 writes it, with one ``errors.json`` for all materials). Everything except the measured stage
-times is deterministic for a seed.
+times is deterministic for a seed. `_report_material` is long on purpose: its four stages
+are closures over one material's state, run in order.
 """
 
 from __future__ import annotations

@@ -22,19 +22,15 @@ material itself rendered there with `reference_spp`. The base point appears once
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, fields, replace
-from pathlib import Path
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from brdf import get_model
 from brdf.errors import InvalidParameterError
-from brdf.outputs import atomic_output, write_text_atomic
 from fitting import FitOptions, fit
 from fitting.metrics import DEFAULT_GRAZING_CUTOFF_DEG, check_metric, metric_residual
 from fitting.solvers import DEFAULT_SOLVER, SOLVERS
@@ -226,6 +222,51 @@ def _check_sweep(sweep: Sweep) -> None:
             raise InvalidParameterError(f"spp must be integers >= 1, got {s}")
 
 
+def _configs(sweep: Sweep) -> list[tuple[str, str, dict]]:
+    """(sweep name, label, settings) of every point: the base, then one setting varied at a
+    time; the spp points last (they reuse the base fit)."""
+    base = {
+        "stride": sweep.base_stride, "n": None, "precision": "float64",
+        "solver": sweep.base_solver, "max_steps": sweep.base_max_steps, "spp": sweep.base_spp,
+    }  # fmt: skip
+    configs: list[tuple[str, str, dict]] = [("base", "base", base)]
+    configs += [("density", f"stride {s}", {**base, "stride": s})
+                for s in sweep.strides if s != base["stride"]]  # fmt: skip
+    configs += [("density", f"{n:.0e} scattered", {**base, "stride": None, "n": n})
+                for n in sweep.scattered]  # fmt: skip
+    configs += [("precision", p, {**base, "precision": p})
+                for p in sweep.precisions if p != base["precision"]]  # fmt: skip
+    configs += [("solver", s, {**base, "solver": s}) for s in sweep.solvers if s != base["solver"]]
+    configs += [("max_steps", f"max_steps {m}", {**base, "max_steps": m})
+                for m in sweep.max_steps if m != base["max_steps"]]  # fmt: skip
+    return configs + [
+        ("spp", f"spp {s}", {**base, "spp": s}) for s in sweep.spp if s != base["spp"]
+    ]
+
+
+def _point(sweep_name, label, data_name, cfg, result, model_name, full, metric, renderer):
+    """One measured `TradeoffPoint` of a fit `result` under settings `cfg`."""
+    finite = result.status != "failed"
+    full_loss = (
+        full_table_loss(model_name, result.params, full, metric=metric) if finite else math.nan
+    )
+    render_rmse = render_psnr = render_s = math.nan
+    if finite:
+        render_rmse, render_psnr, render_s = renderer.errors(
+            model_name, result.params, int(cfg["spp"])
+        )
+    return TradeoffPoint(
+        sweep=sweep_name, label=label, data=data_name,
+        n_samples=int(result.extra["n_samples"]), precision=cfg["precision"],
+        solver=cfg["solver"], max_steps=int(cfg["max_steps"]), spp=int(cfg["spp"]),
+        fit_time_s=float(result.time_s), compile_s=float(result.compile_s),
+        iterations=int(result.iterations), status=result.status,
+        fit_loss=float(result.loss), full_loss=float(full_loss),
+        render_rmse=float(render_rmse), render_psnr=float(render_psnr),
+        render_time_s=float(render_s),
+    )  # fmt: skip
+
+
 def run_tradeoff(
     material: str = DEFAULT_MATERIAL,
     *,
@@ -248,27 +289,7 @@ def run_tradeoff(
     table = load_table(material, seed=seed)
     full = table.to_samples(stride=1)
     renderer = _make_renderer(material, scene, sweep, seed)
-    base = {
-        "stride": sweep.base_stride, "n": None, "precision": "float64",
-        "solver": sweep.base_solver, "max_steps": sweep.base_max_steps, "spp": sweep.base_spp,
-    }  # fmt: skip
-
-    configs: list[tuple[str, str, dict]] = [("base", "base", base)]
-    for s in sweep.strides:
-        if s != base["stride"]:
-            configs.append(("density", f"stride {s}", {**base, "stride": s}))
-    for n in sweep.scattered:
-        configs.append(("density", f"{n:.0e} scattered", {**base, "stride": None, "n": n}))
-    for p in sweep.precisions:
-        if p != base["precision"]:
-            configs.append(("precision", p, {**base, "precision": p}))
-    for s in sweep.solvers:
-        if s != base["solver"]:
-            configs.append(("solver", s, {**base, "solver": s}))
-    for m in sweep.max_steps:
-        if m != base["max_steps"]:
-            configs.append(("max_steps", f"max_steps {m}", {**base, "max_steps": m}))
-    spp_configs = [("spp", f"spp {s}", {**base, "spp": s}) for s in sweep.spp if s != base["spp"]]
+    configs = _configs(sweep)
 
     cache: dict[tuple, object] = {}
 
@@ -284,7 +305,7 @@ def run_tradeoff(
 
     points: list[TradeoffPoint] = []
     base_result = None
-    for sweep_name, label, cfg in configs + spp_configs:
+    for sweep_name, label, cfg in configs:
         if sweep_name == "spp":
             result = base_result
             data_name = points[0].data
@@ -297,26 +318,9 @@ def run_tradeoff(
             result = _steady_fit(model_name, samples, options)
             if sweep_name == "base":
                 base_result = result
-        finite = result.status != "failed"
-        full_loss = (
-            full_table_loss(model_name, result.params, full, metric=metric) if finite else math.nan
+        point = _point(
+            sweep_name, label, data_name, cfg, result, model_name, full, metric, renderer
         )
-        if finite:
-            render_rmse, render_psnr, render_s = renderer.errors(
-                model_name, result.params, int(cfg["spp"])
-            )
-        else:
-            render_rmse = render_psnr = render_s = math.nan
-        point = TradeoffPoint(
-            sweep=sweep_name, label=label, data=data_name,
-            n_samples=int(result.extra["n_samples"]), precision=cfg["precision"],
-            solver=cfg["solver"], max_steps=int(cfg["max_steps"]), spp=int(cfg["spp"]),
-            fit_time_s=float(result.time_s), compile_s=float(result.compile_s),
-            iterations=int(result.iterations), status=result.status,
-            fit_loss=float(result.loss), full_loss=float(full_loss),
-            render_rmse=float(render_rmse), render_psnr=float(render_psnr),
-            render_time_s=float(render_s),
-        )  # fmt: skip
         points.append(point)
         if progress is not None:
             progress(point)
@@ -340,109 +344,3 @@ def mark_fronts(points: Sequence[TradeoffPoint]) -> list[TradeoffPoint]:
 
 
 # ----------------------------------------------------------------------------- outputs
-
-COLUMNS = tuple(f.name for f in fields(TradeoffPoint))
-
-
-def _fmt(value: object) -> str:
-    if isinstance(value, bool):
-        return "yes" if value else ""
-    if isinstance(value, float):
-        return f"{value:.4g}" if math.isfinite(value) else "-"
-    return str(value)
-
-
-def tradeoff_csv(points: Sequence[TradeoffPoint]) -> str:
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=COLUMNS, lineterminator="\n")
-    writer.writeheader()
-    for p in points:
-        writer.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in asdict(p).items()})
-    return buffer.getvalue()
-
-
-MD_COLUMNS = (
-    ("sweep", "sweep"), ("setting", "label"), ("fitted samples", "n_samples"),
-    ("fit time (s)", "fit_time_s"), ("compile (s)", "compile_s"), ("iterations", "iterations"),
-    ("status", "status"), ("full-table loss", "full_loss"), ("render RMSE", "render_rmse"),
-    ("PSNR (dB)", "render_psnr"), ("Pareto (loss)", "pareto_loss"),
-    ("Pareto (render)", "pareto_render"),
-)  # fmt: skip
-
-
-def tradeoff_markdown(points: Sequence[TradeoffPoint]) -> str:
-    lines = [
-        "| " + " | ".join(h for h, _ in MD_COLUMNS) + " |",
-        "|" + "|".join("---" for _ in MD_COLUMNS) + "|",
-    ]
-    for p in points:
-        lines.append("| " + " | ".join(_fmt(getattr(p, k)) for _, k in MD_COLUMNS) + " |")
-    return "\n".join(lines) + "\n"
-
-
-SWEEP_MARKERS = {"base": "*", "density": "o", "precision": "s", "solver": "D",
-                 "max_steps": "^", "spp": "v"}  # fmt: skip
-
-
-def plot_pareto(
-    ax,
-    points: Sequence[TradeoffPoint],
-    *,
-    y: str = "full_loss",
-    front: str = "pareto_loss",
-    annotate: bool = True,
-):
-    """Scatter fit time (x) against `y`, log axes, one marker per sweep; the Pareto front
-    (`front` flags) drawn as a step line with ringed points. Returns `ax`."""  # fmt: skip
-    ys = np.array([getattr(p, y) for p in points], dtype=np.float64)
-    xs = np.array([p.fit_time_s for p in points], dtype=np.float64)
-    ok = np.isfinite(xs) & np.isfinite(ys) & (xs > 0) & (ys > 0)
-    for sweep_name, marker in SWEEP_MARKERS.items():
-        sel = ok & np.array([p.sweep == sweep_name for p in points])
-        if sel.any():
-            ax.scatter(xs[sel], ys[sel], marker=marker, s=60 if marker == "*" else 30,
-                       label=sweep_name, zorder=3)  # fmt: skip
-    on = ok & np.array([bool(getattr(p, front)) for p in points])
-    if on.any():
-        order = np.argsort(xs[on])
-        fx, fy = xs[on][order], ys[on][order]
-        ax.step(fx, fy, where="post", color="black", linewidth=1.2, zorder=2,
-                label="Pareto front")  # fmt: skip
-        ax.scatter(fx, fy, s=140, facecolors="none", edgecolors="black", linewidths=1.4,
-                   zorder=4)  # fmt: skip
-    if annotate:
-        for p, xv, yv, good in zip(points, xs, ys, ok, strict=True):
-            if good and getattr(p, front):
-                ax.annotate(p.label, (xv, yv), textcoords="offset points", xytext=(5, 4),
-                            fontsize=7)  # fmt: skip
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("fit wall time, steady state (s)")
-    ax.set_ylabel({"full_loss": "loss on the full table", "render_rmse": "render RMSE"}.get(y, y))
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
-    return ax
-
-
-def write_tradeoff(points: Sequence[TradeoffPoint], out_dir, *, title: str = "") -> dict:
-    """Write tradeoff.csv, tradeoff.md and tradeoff.png (two panels: full-table loss and
-    render RMSE against fit time) into `out_dir` atomically; returns name -> path."""
-    from matplotlib.figure import Figure
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {"csv": out / "tradeoff.csv", "md": out / "tradeoff.md", "png": out / "tradeoff.png"}
-    write_text_atomic(paths["csv"], tradeoff_csv(points))
-    heading = f"# Speed against accuracy{': ' + title if title else ''}\n\n"
-    write_text_atomic(paths["md"], heading + tradeoff_markdown(points))
-    fig = Figure(figsize=(11, 4.6), layout="constrained")
-    ax_loss, ax_render = fig.subplots(1, 2)
-    plot_pareto(ax_loss, points, y="full_loss", front="pareto_loss")
-    plot_pareto(ax_render, points, y="render_rmse", front="pareto_render")
-    ax_loss.set_title("fit time vs loss on the full table", fontsize=9)
-    ax_render.set_title("fit time vs in-scene render error", fontsize=9)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    with atomic_output(paths["png"]) as tmp:
-        fig.savefig(tmp, format="png", dpi=110, metadata={"Software": None})
-    return paths
