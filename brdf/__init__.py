@@ -6,6 +6,7 @@ without the cosine, linear RGB, exactly 0 when either direction is at or below t
 Importing this package does not load Mitsuba.
 """
 
+from ._geometry import COS_FLOOR
 from ._model import BRDFModel, Parameter, Params
 from .errors import (
     BRDFError,
@@ -15,6 +16,16 @@ from .errors import (
     LLVMUnavailableError,
     OutputError,
     UnknownNameError,
+)
+from .inputs import (
+    InputWarning,
+    check_input_file,
+    check_name,
+    name_from_filename,
+    open_input,
+    parse_json_text,
+    read_json_file,
+    read_npz,
 )
 from .merl import (
     BIN_POSITIONS,
@@ -27,10 +38,24 @@ from .merl import (
     read_merl,
     write_merl,
 )
+from .outputs import check_output_dir, check_output_file, prepare_output_dir, replace_together
 from .registry import MODELS, get_model, parse_model_list
 from .samples import Samples, read_samples, write_samples
 
 __all__ = [
+    "COS_FLOOR",
+    "InputWarning",
+    "check_input_file",
+    "check_name",
+    "check_output_file",
+    "name_from_filename",
+    "open_input",
+    "parse_json_text",
+    "prepare_output_dir",
+    "check_output_dir",
+    "read_json_file",
+    "read_npz",
+    "replace_together",
     "BIN_POSITIONS",
     "MERL_SHAPE",
     "MERLTable",

@@ -27,9 +27,10 @@ Metadata is kept in a JSON sidecar ``FILE.binary.json`` (keys sorted); a file wi
 
 from __future__ import annotations
 
-import json
+import functools
 import math
 import os
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,9 +38,17 @@ from types import MappingProxyType
 
 import numpy as np
 
-from .errors import DataFormatError, InvalidParameterError, OutputError
-from .outputs import atomic_output
-from .samples import Samples, metadata_json
+from .errors import DataFormatError, InvalidParameterError
+from .inputs import (
+    InputWarning,
+    check_name,
+    name_from_filename,
+    open_input,
+    parse_json_text,
+    read_input_bytes,
+)
+from .outputs import check_output_file, replace_together
+from .samples import MAX_REFLECTANCE, Samples, metadata_json
 
 MERL_SHAPE = (90, 90, 180)
 """Cells along theta_half, theta_diff, phi_diff."""
@@ -49,6 +58,7 @@ MERL_SCALES = (1.0 / 1500.0, 1.15 / 1500.0, 1.66 / 1500.0)
 """Stored value times scale = f_r (1/sr), per channel R, G, B."""
 HEADER_BYTES = 12
 MERL_FILE_BYTES = HEADER_BYTES + 3 * N_CELLS * 8
+MAX_SIDECAR_BYTES = 1024 * 1024
 MISSING_STORED = -1.0
 """Stored value written for a missing (NaN) cell."""
 EDGE_OFFSET = 1e-4
@@ -85,16 +95,28 @@ class MERLTable:
         """The bin position recorded in the metadata ("centre" when none is recorded)."""
         return str(self.metadata.get("bin_position", "centre"))
 
-    def to_samples(self, *, bin_position: str | None = "centre", stride: int = 1) -> Samples:
+    def to_samples(self, *, bin_position: str | None = None, stride: int = 1) -> Samples:
         """One sample per cell, every `stride`-th cell along each axis (starting at 0).
 
         `bin_position` is where each cell's direction pair is assumed to sit ("centre" or
-        "edge"; None: the one in the metadata). Each sample's weight is the summed
-        `cell_weights` of the stride^3 block of cells it stands for, so the weights keep the
-        grid's total measure. Missing cells stay NaN (see `Samples.valid`).
+        "edge"; None: the one recorded in the metadata, "centre" when none is). An explicit
+        choice that differs from a recorded one is used, with an `InputWarning`. The samples'
+        metadata says what was used: ``bin_position`` (and ``assumed_bin_position``) is the
+        position used, ``recorded_bin_position`` the table's own, when it records one.
+        Each sample's weight is the summed `cell_weights` of the stride^3 block of cells it
+        stands for, so the weights keep the grid's total measure. Missing cells stay NaN
+        (see `Samples.valid`).
         """
+        recorded = self.metadata.get("bin_position")
         position = self.bin_position if bin_position is None else bin_position
         _check_bin_position(position)
+        if recorded is not None and position != recorded:
+            source = self.metadata.get("source") or self.metadata.get("material", "table")
+            warnings.warn(
+                f"{source}: recorded with bin position {recorded!r}, read as {position!r} as asked",
+                InputWarning,
+                stacklevel=2,
+            )
         if not isinstance(stride, int | np.integer) or stride < 1:
             raise InvalidParameterError(f"stride: {stride!r}, expected an integer >= 1")
         wi, wo = grid_directions(position)
@@ -103,7 +125,11 @@ class MERLTable:
         for axis, n in enumerate(MERL_SHAPE):
             weights = np.add.reduceat(weights, np.arange(0, n, stride), axis=axis)
         metadata = dict(self.metadata)
-        metadata.update(assumed_bin_position=position, stride=int(stride), grid="merl")
+        metadata.update(
+            bin_position=position, assumed_bin_position=position, stride=int(stride), grid="merl"
+        )
+        if recorded is not None:
+            metadata["recorded_bin_position"] = recorded
         return Samples(
             wi[step, step, step].reshape(-1, 3),
             wo[step, step, step].reshape(-1, 3),
@@ -131,19 +157,20 @@ def _fail(path: os.PathLike | str, problem: str) -> DataFormatError:
 
 
 def read_merl(path: str | os.PathLike) -> MERLTable:
-    """Read a MERL `.binary` file with the reference reader's semantics.
+    """Read a MERL `.binary` file with the reference reader's semantics, and its sidecar.
 
-    Raises `DataFormatError` naming the file for a missing/unreadable file, a wrong header,
-    a truncated or oversized payload, NaN or inf in the payload, or a bad sidecar.
+    Raises `DataFormatError` naming the file for a missing/unreadable or special file (FIFO,
+    device, directory: refused unopened), a wrong header, a truncated or oversized payload,
+    NaN or inf in the payload, f_r above `brdf.samples.MAX_REFLECTANCE` (1e12 1/sr, so no
+    metric can overflow), or a bad sidecar (see `read_sidecar`). The metadata's
+    ``bin_position`` is the sidecar's ("centre" without one); ``material`` is the sidecar's
+    (checked by `brdf.inputs.check_name`: never a path) or else the file's name without
+    ``.binary`` (sanitised by `brdf.inputs.name_from_filename`).
     """
     path = Path(path)
-    try:
-        with open(path, "rb") as handle:
-            data = handle.read(MERL_FILE_BYTES + 1)
-    except FileNotFoundError:
-        raise _fail(path, "no such file") from None
-    except OSError as exc:
-        raise _fail(path, f"cannot read ({exc.strerror or exc})") from None
+    with open_input(path) as handle:
+        data = handle.read(MERL_FILE_BYTES + 1)
+        size = len(data) if len(data) <= MERL_FILE_BYTES else os.fstat(handle.fileno()).st_size
     if len(data) < HEADER_BYTES:
         raise _fail(path, f"truncated: {len(data)} bytes, shorter than the 12-byte header")
     dims = np.frombuffer(data, dtype="<i4", count=3)
@@ -153,7 +180,6 @@ def read_merl(path: str | os.PathLike) -> MERLTable:
             f"wrong header: dimensions {' '.join(map(str, dims.tolist()))}, expected 90 90 180",
         )
     if len(data) != MERL_FILE_BYTES:
-        size = path.stat().st_size
         kind = "truncated" if size < MERL_FILE_BYTES else "oversized"
         raise _fail(path, f"{kind}: {size} bytes, a MERL file has {MERL_FILE_BYTES}")
     stored = np.frombuffer(data, dtype="<f8", offset=HEADER_BYTES).reshape(3, *MERL_SHAPE)
@@ -166,26 +192,47 @@ def read_merl(path: str | os.PathLike) -> MERLTable:
             f"channel {'RGB'[channel]} at cell ({i}, {j}, {k})",
         )
     values = _from_stored(stored)
-    metadata: dict[str, object] = {}
-    side = sidecar_path(path)
-    if side.exists():
-        try:
-            metadata = json.loads(side.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise _fail(side, f"metadata sidecar is not valid JSON ({exc})") from None
-        if not isinstance(metadata, dict):
-            raise _fail(side, "metadata sidecar is not a JSON object")
-        if metadata.get("bin_position", "centre") not in BIN_POSITIONS:
-            raise _fail(
-                side,
-                f"bin_position {metadata['bin_position']!r} is not one of "
-                f"{', '.join(BIN_POSITIONS)}",
-            )
-    metadata.setdefault("material", path.name.removesuffix(".binary"))
+    huge = values > MAX_REFLECTANCE
+    if huge.any():
+        i, j, k, channel = (int(x[0]) for x in np.nonzero(huge))
+        raise _fail(
+            path,
+            f"{int(huge.sum())} value(s) above {MAX_REFLECTANCE:g} 1/sr (implausible f_r), "
+            f"first in channel {'RGB'[channel]} at cell ({i}, {j}, {k})",
+        )
+    metadata = read_sidecar(path)
+    metadata.setdefault("material", name_from_filename(path, ".binary"))
     metadata.setdefault("bin_position", "centre")
     metadata["source"] = str(path)
     metadata["format"] = "merl"
     return MERLTable(values, metadata)
+
+
+def read_sidecar(path: str | os.PathLike) -> dict[str, object]:
+    """The metadata sidecar of MERL file `path` as a dict; {} when there is none.
+
+    Strict JSON (see `brdf.inputs.parse_json_text`), a JSON object, at most
+    `MAX_SIDECAR_BYTES`; ``bin_position`` one of `BIN_POSITIONS`; ``material`` a safe name
+    (`brdf.inputs.check_name`). Anything else is a `DataFormatError` naming the sidecar.
+    """
+    side = sidecar_path(path)
+    if not os.path.lexists(side):
+        return {}
+    data = read_input_bytes(side, max_bytes=MAX_SIDECAR_BYTES)
+    try:
+        metadata = parse_json_text(data, str(side))
+    except DataFormatError as exc:
+        problem = str(exc).removeprefix(f"{side}: ")
+        raise _fail(side, f"metadata sidecar is not valid JSON ({problem})") from None
+    if not isinstance(metadata, dict):
+        raise _fail(side, "metadata sidecar is not a JSON object")
+    position = metadata.get("bin_position", "centre")
+    if not isinstance(position, str) or position not in BIN_POSITIONS:
+        shown = repr(position)[:40]
+        raise _fail(side, f"bin_position {shown} is not one of {', '.join(BIN_POSITIONS)}")
+    if "material" in metadata:
+        check_name(metadata["material"], str(side))
+    return metadata
 
 
 def _from_stored(stored: np.ndarray) -> np.ndarray:
@@ -247,28 +294,39 @@ def representable_ceiling(limit: float) -> np.ndarray:
 
 
 def write_merl(table: MERLTable, path: str | os.PathLike, *, force: bool = False) -> None:
-    """Write `table` as a MERL `.binary` file plus its metadata sidecar, atomically.
+    """Write `table` as a MERL `.binary` file plus its metadata sidecar, atomically together.
 
     An existing file is replaced only with `force`. Values must be >= 0 or NaN (missing).
+    Both files are written to temporary files first and renamed together
+    (`brdf.outputs.replace_together`): when either write fails, neither final file is
+    changed and nothing is left behind. `OutputError` for an unwritable location (a
+    directory at `path` or at its sidecar's path, a missing folder, ...).
     """
     values = table.values
-    if np.any(np.isinf(values)) or np.any(values < 0):
-        raise InvalidParameterError("MERL table: values must be finite and >= 0, or NaN")
+    if np.any(np.isinf(values)) or np.any(values < 0) or np.any(values > MAX_REFLECTANCE):
+        raise InvalidParameterError(
+            f"MERL table: values must be finite, >= 0 and <= {MAX_REFLECTANCE:g}, or NaN"
+        )
     path = Path(path)
-    if path.exists() and not force:
-        raise OutputError(f"{path}: already exists (use --force to replace it)")
+    side = sidecar_path(path)
+    check_output_file(path, force=force)
+    check_output_file(side, force=True)
     stored = _to_stored(values).astype("<f8")
     metadata = dict(table.metadata)
     metadata["format"] = "merl"
     metadata.setdefault("bin_position", "centre")
     metadata.pop("source", None)  # read_merl records the file it read
     text = metadata_json(metadata)
-    with atomic_output(path, force=force) as tmp:
+
+    def write_table(tmp: Path) -> None:
         with open(tmp, "wb") as handle:
             handle.write(_HEADER.tobytes())
             handle.write(np.ascontiguousarray(stored).tobytes())
-        with atomic_output(sidecar_path(path), force=True) as tmp_side:
-            tmp_side.write_text(text + "\n", encoding="utf-8")
+
+    def write_side(tmp: Path) -> None:
+        tmp.write_text(text + "\n", encoding="utf-8")
+
+    replace_together([(path, write_table), (side, write_side)])
 
 
 def _index_coordinates(bin_position: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -314,11 +372,21 @@ def directions_from_half_diff(
 
 
 def grid_directions(bin_position: str = "centre") -> tuple[np.ndarray, np.ndarray]:
-    """wi, wo (90, 90, 180, 3) of every cell's direction pair (phi_half = 0)."""
+    """wi, wo (90, 90, 180, 3) of every cell's direction pair (phi_half = 0); read-only
+    arrays, computed once per bin position."""
+    _check_bin_position(bin_position)
+    return _grid_directions(bin_position)
+
+
+@functools.lru_cache(maxsize=len(BIN_POSITIONS))
+def _grid_directions(bin_position: str) -> tuple[np.ndarray, np.ndarray]:
     theta_h, theta_d, phi_d = grid_angles(bin_position)
-    return directions_from_half_diff(
+    wi, wo = directions_from_half_diff(
         theta_h[:, None, None], theta_d[None, :, None], phi_d[None, None, :]
     )
+    for a in (wi, wo):
+        a.setflags(write=False)
+    return wi, wo
 
 
 def half_diff_angles(

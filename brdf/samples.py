@@ -8,6 +8,11 @@ File format (`.npz`, written with `numpy.savez`, read with ``allow_pickle=False`
 (when absent: equal weights summing to (2 pi)^2 sr^2, the measure of hemisphere x hemisphere);
 optional ``metadata``: a 0-d string array holding JSON (keys sorted). Negative stored values mark
 missing samples (as in MERL files) and are read as NaN; inf is rejected.
+
+Reading goes through `brdf.inputs` (no pickle, every member read in full and checked, strict
+JSON metadata); weights must be finite, >= 0, not all 0, with a total of at most
+`MAX_TOTAL_WEIGHT` sr^2, and values at most `MAX_REFLECTANCE` 1/sr, so that no metric can
+overflow.
 """
 
 from __future__ import annotations
@@ -23,12 +28,17 @@ from types import MappingProxyType
 import numpy as np
 
 from .errors import DataFormatError, InvalidParameterError
+from .inputs import MAX_JSON_BYTES, check_name, name_from_filename, parse_json_text, read_npz
 from .outputs import atomic_output
 
 HEMISPHERE_PAIR_MEASURE = (2.0 * math.pi) ** 2
 """Measure of (wi, wo) over hemisphere x hemisphere, in sr^2."""
 
 UNIT_TOLERANCE = 1e-6
+MAX_TOTAL_WEIGHT = 1e6 * HEMISPHERE_PAIR_MEASURE
+"""Largest total weight (sr^2) a samples file may hold: a million times hemisphere x hemisphere."""
+MAX_REFLECTANCE = 1e12
+"""Largest f_r (1/sr) a samples file may hold (a mirror sampled finely stays far below)."""
 
 
 def jsonable(value: object) -> object:
@@ -73,17 +83,20 @@ class Samples:
     def __post_init__(self) -> None:
         arrays = {}
         for name in ("wi", "wo", "values"):
-            a = np.array(getattr(self, name), dtype=np.float64)
+            a = _immutable(getattr(self, name))
             if a.ndim != 2 or a.shape[1] != 3:
                 raise InvalidParameterError(f"Samples.{name}: shape {a.shape}, expected (N, 3)")
             arrays[name] = a
-        w = np.array(self.weights, dtype=np.float64)
+        w = _immutable(self.weights)
         n = arrays["wi"].shape[0]
         if w.shape != (n,) or arrays["wo"].shape[0] != n or arrays["values"].shape[0] != n:
             raise InvalidParameterError(
                 f"Samples: inconsistent lengths (wi {arrays['wi'].shape}, wo {arrays['wo'].shape},"
                 f" values {arrays['values'].shape}, weights {w.shape})"
             )
+        problem = weights_problem(w, allow_all_zero=True)
+        if problem:
+            raise InvalidParameterError(f"Samples.weights {problem}")
         arrays["weights"] = w
         for name, a in arrays.items():
             a.setflags(write=False)
@@ -106,20 +119,25 @@ class Samples:
         )
 
 
+def _immutable(value) -> np.ndarray:
+    """`value` as float64; a read-only float64 array is shared, anything else copied (so a
+    `Samples` never sees its arrays change)."""
+    a = np.asarray(value, dtype=np.float64)
+    return a if isinstance(value, np.ndarray) and a is value and not a.flags.writeable else a.copy()
+
+
 def _fail(path: os.PathLike | str, problem: str) -> DataFormatError:
     return DataFormatError(f"{path}: {problem}")
 
 
 def read_samples(path: str | os.PathLike) -> Samples:
-    """Read a `.npz` samples file; `DataFormatError` naming the file and the problem."""
+    """Read a `.npz` samples file; `DataFormatError` naming the file and the problem.
+
+    The metadata's ``material`` is checked by `brdf.inputs.check_name` (never a path);
+    without one it is the file's name without ``.npz`` (`brdf.inputs.name_from_filename`).
+    """
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as archive:
-            contents = {key: archive[key] for key in archive.files}
-    except FileNotFoundError:
-        raise _fail(path, "no such file") from None
-    except (OSError, ValueError, EOFError) as exc:
-        raise _fail(path, f"not a readable .npz samples file ({exc})") from None
+    contents = read_npz(path)
     missing = [k for k in ("wi", "wo", "values") if k not in contents]
     if missing:
         raise _fail(path, f"missing array(s) {', '.join(missing)} (has {sorted(contents)})")
@@ -130,11 +148,13 @@ def read_samples(path: str | os.PathLike) -> Samples:
         a = contents[key]
         if a.dtype.kind not in "fiu":
             raise _fail(path, f"array {key!r} has non-numeric dtype {a.dtype}")
-        arrays[key] = a.astype(np.float64)
+        with np.errstate(over="ignore"):
+            arrays[key] = a.astype(np.float64)
     n = arrays["wi"].shape[0] if arrays["wi"].ndim == 2 else -1
     for key in ("wi", "wo", "values"):
         if arrays[key].shape != (n, 3):
-            raise _fail(path, f"array {key!r} has shape {arrays[key].shape}, expected (N, 3)")
+            expected = "(N, 3)" if n < 0 or key == "wi" else f"({n}, 3) like 'wi'"
+            raise _fail(path, f"array {key!r} has shape {arrays[key].shape}, expected {expected}")
     if n == 0:
         raise _fail(path, "holds no samples")
     for key in ("wi", "wo"):
@@ -146,26 +166,63 @@ def read_samples(path: str | os.PathLike) -> Samples:
     values = arrays["values"]
     if np.any(np.isinf(values)):
         raise _fail(path, "array 'values' holds inf")
+    if np.any(values > MAX_REFLECTANCE):
+        raise _fail(path, f"array 'values' holds f_r above {MAX_REFLECTANCE:g} 1/sr")
     values = np.where(values < 0, np.nan, values)
     if "weights" in arrays:
         weights = arrays["weights"]
         if weights.shape != (n,):
             raise _fail(path, f"array 'weights' has shape {weights.shape}, expected ({n},)")
-        if not np.all(np.isfinite(weights)) or np.any(weights < 0):
-            raise _fail(path, "array 'weights' must be finite and >= 0")
+        problem = weights_problem(weights)
+        if problem:
+            raise _fail(path, f"array 'weights' {problem}")
     else:
         weights = np.full(n, HEMISPHERE_PAIR_MEASURE / n)
-    metadata: dict[str, object] = {}
-    if "metadata" in contents:
-        try:
-            metadata = json.loads(str(contents["metadata"]))
-        except json.JSONDecodeError as exc:
-            raise _fail(path, f"metadata is not valid JSON ({exc})") from None
-        if not isinstance(metadata, dict):
-            raise _fail(path, "metadata is not a JSON object")
+    metadata = _read_metadata(path, contents)
     metadata.setdefault("source", str(path))
-    metadata.setdefault("material", path.stem)
+    metadata.setdefault("material", name_from_filename(path, ".npz"))
     return Samples(arrays["wi"], arrays["wo"], values, weights, metadata)
+
+
+def weights_problem(weights: np.ndarray, *, allow_all_zero: bool = False) -> str | None:
+    """Why per-sample weights (sr^2) are unusable, or None: they must be finite and >= 0,
+    not all 0 (unless `allow_all_zero`), and total at most `MAX_TOTAL_WEIGHT` (so sums and
+    metrics cannot overflow)."""
+    weights = np.asarray(weights, dtype=np.float64)
+    if not np.all(np.isfinite(weights)) or np.any(weights < 0):
+        return "must be finite and >= 0 (has NaN, inf or negative values)"
+    largest = float(np.max(weights)) if weights.size else 0.0
+    if largest > MAX_TOTAL_WEIGHT:
+        return f"must total at most {MAX_TOTAL_WEIGHT:.4g} sr^2 (largest is {largest:.4g})"
+    total = float(np.sum(weights))
+    if not total > 0 and not allow_all_zero:
+        return "are all 0"
+    if total > MAX_TOTAL_WEIGHT:
+        return f"must total at most {MAX_TOTAL_WEIGHT:.4g} sr^2 (total {total:.4g})"
+    return None
+
+
+def _read_metadata(path: Path, contents: dict[str, np.ndarray]) -> dict[str, object]:
+    if "metadata" not in contents:
+        return {}
+    raw = contents["metadata"]
+    if raw.shape != () or raw.dtype.kind not in "US":
+        raise _fail(path, f"metadata must be a 0-d string array, got {raw.dtype} {raw.shape}")
+    text = raw.item()
+    if isinstance(text, bytes):
+        text = text.decode("utf-8", errors="replace")
+    if len(text) > MAX_JSON_BYTES:
+        raise _fail(path, "metadata is too large")
+    try:
+        metadata = parse_json_text(text, f"{path}: metadata")
+    except DataFormatError as exc:
+        problem = str(exc).removeprefix(f"{path}: metadata: ")
+        raise _fail(path, f"metadata is not valid JSON ({problem})") from None
+    if not isinstance(metadata, dict):
+        raise _fail(path, "metadata is not a JSON object")
+    if "material" in metadata:
+        check_name(metadata["material"], f"{path}: metadata")
+    return metadata
 
 
 def write_samples(samples: Samples, path: str | os.PathLike, *, force: bool = False) -> None:

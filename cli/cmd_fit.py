@@ -40,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from brdf import MODELS, parse_model_list
+    from brdf import MODELS, check_output_dir, parse_model_list
     from fitting import enable_compilation_cache, params_markdown, write_tables
     from scenes.catalog import CATALOG
 
@@ -52,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
     if args.select and not args.scene:
         raise InvalidParameterError("--select needs --scene")
     models = parse_model_list(args.models or ",".join(MODELS))
+    check_output_dir(args.out_dir)
     if args.scene:
         from studies.scene_fit import SCENE_GRAZING_CUTOFF_DEG
 

@@ -35,11 +35,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from brdf import check_output_dir
     from brdf.registry import parse_model_list
     from fitting import read_params
     from scenes import DEFAULT_SCENE, compare
 
     models = [m.name for m in parse_model_list(args.models)] if args.models else None
+    check_output_dir(args.out_dir)
     result = compare(
         args.reference,
         read_params(args.fit),

@@ -44,6 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from brdf import check_output_dir
     from brdf.registry import parse_model_list
     from fitting import enable_compilation_cache
     from scenes.catalog import CATALOG
@@ -56,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         materials = None
     models = [m.name for m in parse_model_list(args.models)] if args.models else None
+    check_output_dir(args.out_dir)
     scenes = args.scene or [DEFAULT_SCENES]
     if [s.strip() for s in scenes] == ["none"]:
         scenes = []

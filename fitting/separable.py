@@ -17,7 +17,7 @@ from types import MappingProxyType
 import jax.numpy as jnp
 import numpy as np
 
-from brdf._geometry import COS_FLOOR
+from brdf import COS_FLOOR
 
 Features = Mapping[str, np.ndarray]
 

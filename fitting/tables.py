@@ -17,7 +17,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 from brdf.errors import DataFormatError
-from brdf.outputs import atomic_output
+from brdf.outputs import atomic_output, prepare_output_dir
 
 TABLE_NAMES = ("params.json", "params.csv", "params.md")
 REQUIRED_KEYS = {
@@ -126,8 +126,7 @@ def write_tables(
     """
     records = _records(results)
     texts = (params_json(records), params_csv(records), params_markdown(records))
-    directory = Path(out_dir)
-    directory.mkdir(parents=True, exist_ok=True)
+    directory = prepare_output_dir(out_dir)
     paths = [directory / name for name in TABLE_NAMES]
     with contextlib.ExitStack() as stack:
         temps = [stack.enter_context(atomic_output(p, force=force)) for p in paths]

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from brdf.errors import DataFormatError, InvalidParameterError, OutputError
-from brdf.outputs import write_text_atomic
+from brdf.outputs import prepare_output_dir, write_text_atomic
 from brdf.registry import get_model
 
 from .images import REFERENCE_LABEL, image_errors, write_exr, write_png, write_side_by_side
@@ -196,10 +196,7 @@ def _is_terminal() -> bool:
 
 def _write_comparison(out, material_dir, ref, fits, scene_names, images, errors, settings,
                       exposure, force) -> list[Path]:  # fmt: skip
-    try:
-        material_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"{out}: cannot create the output directory ({exc.strerror})") from exc
+    prepare_output_dir(material_dir)
     paths: list[Path] = []
     width, height = settings.resolution
     for (scene_name, label), image in images.items():

@@ -17,11 +17,13 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import re
 from collections.abc import Mapping
-from pathlib import Path
 
 import numpy as np
 
+from brdf import check_input_file, name_from_filename, parse_json_text, read_json_file
 from brdf.errors import InvalidParameterError, UnknownNameError
 from brdf.merl import (
     BIN_POSITIONS,
@@ -31,7 +33,7 @@ from brdf.merl import (
     representable,
     representable_ceiling,
 )
-from brdf.samples import HEMISPHERE_PAIR_MEASURE, Samples
+from brdf.samples import HEMISPHERE_PAIR_MEASURE, MAX_REFLECTANCE, Samples
 
 from ._mitsuba import load_mitsuba
 from .catalog import CATALOG, get_material
@@ -39,46 +41,64 @@ from .catalog import CATALOG, get_material
 STRATEGIES = ("uniform", "stratified")
 
 
+MAX_BSDF_JSON_BYTES = 1024 * 1024
+_PLUGIN_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")
+_UNIT = (0.0, 1.0, False)
+_ALBEDO = (0.0, 1.0e3, False)
+_IOR = (0.0, 1.0e3, True)
+BSDF_RANGES: dict[str, tuple[float, float, bool]] = {
+    "alpha": (0.0, 1.0, True),
+    "alpha_u": (0.0, 1.0, True),
+    "alpha_v": (0.0, 1.0, True),
+    **dict.fromkeys(
+        (
+            "roughness",
+            "weight",
+            "metallic",
+            "specular",
+            "spec_tint",
+            "anisotropic",
+            "sheen",
+            "sheen_tint",
+            "clearcoat",
+            "clearcoat_gloss",
+            "spec_trans",
+            "diff_trans",
+            "flatness",
+            "opacity",
+        ),
+        _UNIT,
+    ),  # fmt: skip
+    **dict.fromkeys(
+        (
+            "reflectance",
+            "diffuse_reflectance",
+            "specular_reflectance",
+            "specular_transmittance",
+            "base_color",
+            "eta",
+            "k",
+        ),
+        _ALBEDO,
+    ),  # fmt: skip
+    **dict.fromkeys(("int_ior", "ext_ior", "eta_ior"), _IOR),
+}
+"""Allowed [low, high] (low excluded when the flag is set) of BSDF dict parameters by key."""
+
+
 def resolve_bsdf(bsdf: object) -> tuple[str, dict | None, object]:
     """(name, plain BSDF dict or None, loaded mi.BSDF) for any accepted BSDF spec.
 
     Accepted: a catalog name, a Mitsuba BSDF dict, JSON text of one, a path to a `.json`
-    file holding one, or an already loaded `mi.BSDF`.
+    file holding one, or an already loaded `mi.BSDF`. JSON is parsed strictly and every
+    dict is checked by `check_bsdf_dict` before Mitsuba sees it; every problem is one
+    `InvalidParameterError` (or `UnknownNameError`) line.
     """
     mi = load_mitsuba()
     if isinstance(bsdf, mi.BSDF):
         return "custom", None, bsdf
-    name = "custom"
-    if isinstance(bsdf, str):
-        text = bsdf.strip()
-        if text in CATALOG:
-            material = get_material(text)
-            name, spec = material.name, material.to_dict()
-        elif text.startswith("{"):
-            spec = _parse_json(text, "BSDF JSON")
-        elif text.endswith(".json") or Path(text).is_file():
-            path = Path(text)
-            try:
-                content = path.read_text(encoding="utf-8")
-            except FileNotFoundError:
-                raise InvalidParameterError(f"{path}: no such BSDF JSON file") from None
-            except (OSError, UnicodeDecodeError) as exc:
-                raise InvalidParameterError(f"{path}: cannot read ({exc})") from None
-            spec = _parse_json(content, str(path))
-            name = path.stem
-        else:
-            raise UnknownNameError(
-                f"unknown material {bsdf!r} (known: {', '.join(CATALOG)}; or give a Mitsuba "
-                "BSDF dict as JSON text or a .json file)"
-            )
-    elif isinstance(bsdf, Mapping):
-        spec = json.loads(json.dumps(bsdf))  # plain copy; fails early on non-JSON content
-    else:
-        raise InvalidParameterError(
-            f"bsdf: {type(bsdf).__name__}, expected a material name, a BSDF dict or JSON"
-        )
-    if not isinstance(spec, dict) or "type" not in spec:
-        raise InvalidParameterError(f"BSDF dict {spec!r}: needs a 'type' key (e.g. 'diffuse')")
+    name, spec = _bsdf_spec(bsdf)
+    check_bsdf_dict(spec)
     if name == "custom":
         name = f"custom-{spec['type']}"
     try:
@@ -93,11 +113,89 @@ def resolve_bsdf(bsdf: object) -> tuple[str, dict | None, object]:
     return name, spec, loaded
 
 
-def _parse_json(text: str, where: str) -> object:
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InvalidParameterError(f"{where}: malformed JSON ({exc})") from None
+def _bsdf_spec(bsdf: object) -> tuple[str, object]:
+    """(name, parsed spec) of a catalog name, JSON text, a .json path or a mapping."""
+    if isinstance(bsdf, Mapping):
+        try:
+            text = json.dumps(bsdf, allow_nan=False)  # plain copy; fails on non-JSON content
+        except (TypeError, ValueError, RecursionError) as exc:
+            raise InvalidParameterError(f"BSDF dict: not plain JSON data ({exc})") from None
+        return "custom", parse_json_text(text, "BSDF dict", error=InvalidParameterError)
+    if not isinstance(bsdf, str):
+        raise InvalidParameterError(
+            f"bsdf: {type(bsdf).__name__}, expected a material name, a BSDF dict or JSON"
+        )
+    text = bsdf.strip()
+    if text in CATALOG:
+        material = get_material(text)
+        return material.name, material.to_dict()
+    if text.startswith("{"):
+        return "custom", parse_json_text(text, "BSDF JSON", error=InvalidParameterError)
+    looks_like_file = len(text) < 4096 and "\0" not in text and os.path.lexists(text)
+    if text.endswith(".json") or looks_like_file:
+        if not looks_like_file:
+            raise InvalidParameterError(f"{text[:200]}: no such BSDF JSON file")
+        spec = read_json_file(text, max_bytes=MAX_BSDF_JSON_BYTES, error=InvalidParameterError)
+        return name_from_filename(text, ".json"), spec
+    shown = text if len(text) <= 60 else text[:57] + "..."
+    raise UnknownNameError(
+        f"unknown material {shown!r} (known: {', '.join(CATALOG)}; or give a Mitsuba "
+        "BSDF dict as JSON text or a .json file)"
+    )
+
+
+def check_bsdf_dict(spec: object, where: str = "BSDF dict") -> None:
+    """Check a Mitsuba BSDF dict before loading it; `InvalidParameterError` naming the key.
+
+    It must be a JSON object with a 'type' that is a plugin name ([A-Za-z0-9_-], at most
+    64 characters); no null anywhere (Mitsuba 3.9's load_dict segfaults on None); every
+    number anywhere in it finite; and the parameters named in
+    `BSDF_RANGES` (roughness alpha, weights, albedos, ...) inside their ranges at any
+    depth (a nested BSDF of a blendbsdf or twosided is checked the same way; the 'value'
+    of an rgb/spectrum dict takes its parent key's range).
+    """
+    if not isinstance(spec, dict) or "type" not in spec:
+        shown = repr(spec) if len(repr(spec)) <= 80 else repr(spec)[:77] + "..."
+        raise InvalidParameterError(f"{where} {shown}: needs a 'type' key (e.g. 'diffuse')")
+    kind = spec["type"]
+    if not isinstance(kind, str) or not _PLUGIN_NAME.fullmatch(kind):
+        raise InvalidParameterError(f"{where}: 'type' {str(kind)[:40]!r} is not a plugin name")
+    for key, value in spec.items():
+        _check_bsdf_value(value, f"{where}.{key}", BSDF_RANGES.get(key))
+
+
+def _check_bsdf_value(value: object, where: str, allowed: tuple | None) -> None:
+    if isinstance(value, str) and where.endswith(".filename"):
+        check_input_file(value, error=InvalidParameterError)  # never a FIFO or a device
+        return
+    if value is None:  # Mitsuba's load_dict crashes (segfault) on None
+        raise InvalidParameterError(f"{where}: null is not a BSDF parameter value")
+    if isinstance(value, bool | str):
+        return
+    if isinstance(value, int | float):
+        if not math.isfinite(value):
+            raise InvalidParameterError(f"{where}: {value!r} is not a finite number")
+        if allowed is not None:
+            low, high, low_open = allowed
+            if value < low or (low_open and value == low) or value > high:
+                bracket = "(" if low_open else "["
+                raise InvalidParameterError(
+                    f"{where}: {value!r} is outside {bracket}{low:g}, {high:g}]"
+                )
+        return
+    if isinstance(value, list):
+        for i, item in enumerate(value):
+            _check_bsdf_value(item, f"{where}[{i}]", allowed)
+        return
+    if isinstance(value, dict):
+        if "type" in value and value.get("type") not in ("rgb", "spectrum"):
+            check_bsdf_dict(value, where)
+            return
+        for key, item in value.items():
+            inner = allowed if key == "value" else BSDF_RANGES.get(key)
+            _check_bsdf_value(item, f"{where}.{key}", inner)
+        return
+    raise InvalidParameterError(f"{where}: unsupported value of type {type(value).__name__}")
 
 
 def _eval_loaded(loaded: object, wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
@@ -118,6 +216,12 @@ def _eval_loaded(loaded: object, wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
     si.n = mi.Normal3f(0.0, 0.0, 1.0)
     value = loaded.eval(mi.BSDFContext(), si, mi.Vector3f(a[:, 0], a[:, 1], a[:, 2]))
     f = np.array(value, dtype=np.float64).T / a[:, 2:3].astype(np.float64)
+    bad = ~np.isfinite(f) | (f > MAX_REFLECTANCE)
+    if bad.any():
+        raise InvalidParameterError(
+            f"the BSDF gives {int(bad.any(axis=1).sum())} non-finite or implausible f_r "
+            f"value(s) (NaN, inf or above {MAX_REFLECTANCE:g} 1/sr) above the horizon"
+        )
     out[above] = f
     return out
 

@@ -129,18 +129,29 @@ def _beckmann(dr, cos_h, m):
 
 
 def _torrance_sparrow(mi, p, wi, wo):
+    """The JAX model's formulation: from the unnormalised half vector v = wi + wo, tan^2
+    theta_h as a sum of squared slopes and 1/cos^4 as (1 + tan^2)^2 (finite at the horizon)."""
     import drjit as dr
 
-    h = _half(dr, mi, wi, wo)
-    cos_h = h.z
+    v = wi + wo
+    n2 = dr.maximum(v.x * v.x + v.y * v.y + v.z * v.z, _COS_FLOOR * _COS_FLOOR)
+    vz_safe = dr.maximum(v.z, _COS_FLOOR)
+    up = dr.maximum(v.z, 0.0)
     cos_i = dr.maximum(wi.z, _COS_FLOOR)
     cos_o = dr.maximum(wo.z, _COS_FLOOR)
-    wo_h = dr.maximum(dr.dot(wo, h), _COS_FLOOR)
-    c = dr.maximum(cos_h, 0.0)
-    g = dr.minimum(1.0, dr.minimum(2.0 * c * cos_o / wo_h, 2.0 * c * cos_i / wo_h))
+    wo_h = dr.maximum(0.5 * dr.sqrt(n2), _COS_FLOOR)
+    inv_wo_h = 1.0 / wo_h
+    ratio = up * inv_wo_h
+    g = dr.minimum(1.0, dr.minimum(ratio * (cos_o * inv_wo_h), ratio * (cos_i * inv_wo_h)))
     f0 = p["f0"]
     fresnel = f0 + (1.0 - f0) * dr.power(dr.clip(1.0 - wo_h, 0.0, 1.0), 5)
-    lobe = _beckmann(dr, cos_h, p["roughness"]) * g * fresnel / (4.0 * cos_i * cos_o)
+    slope_x, slope_y = v.x / vz_safe, v.y / vz_safe
+    tan2 = slope_x * slope_x + slope_y * slope_y
+    inv_m = 1.0 / p["roughness"]
+    log_d = (-tan2 * inv_m * inv_m + 2.0 * dr.log(1.0 + tan2) - math.log(math.pi)
+             + 2.0 * dr.log(inv_m))  # fmt: skip
+    d = dr.select(v.z > 0, dr.exp(log_d), 0.0)
+    lobe = d * g * fresnel * 0.25 / cos_i / cos_o
     return _diffuse(mi, p, wi, wo) + p["ks"] * lobe
 
 

@@ -32,7 +32,7 @@ def _data_path(spec: object) -> Path | None:
 def load_table(
     spec: object,
     *,
-    bin_position: str = "centre",
+    bin_position: str | None = None,
     noise: float = 0.0,
     missing_fraction: float = 0.0,
     clamp: float | None = None,
@@ -40,7 +40,8 @@ def load_table(
 ) -> MERLTable:
     """A MERL table from a `.binary` file, or measured from a material (catalog name or JSON).
 
-    The measurement options apply to materials only; a file is read as it is.
+    The measurement options apply to materials only (measured at `bin_position`, "centre"
+    when None); a file is read as it is, with the bin position its sidecar records.
     """
     path = _data_path(spec)
     if path is not None:
@@ -48,21 +49,24 @@ def load_table(
             raise InvalidParameterError(f"{path}: a MERL table needs a .binary file")
         return read_merl(path)
     return measure_merl(
-        spec, bin_position=bin_position, noise=noise, missing_fraction=missing_fraction,
-        clamp=clamp, seed=seed,
+        spec, bin_position=bin_position or "centre", noise=noise,
+        missing_fraction=missing_fraction, clamp=clamp, seed=seed,
     )  # fmt: skip
 
 
 def load_reflectance(
-    spec: object, *, bin_position: str = "centre", stride: int = 1, seed: int = 0
+    spec: object, *, bin_position: str | None = None, stride: int = 1, seed: int = 0
 ) -> tuple[str, Samples]:
     """(material name, samples) from a spec (see the module docstring).
 
-    `.binary` and materials: one sample per MERL cell (every `stride`-th per axis), the
-    cell's pair placed at `bin_position` (a material is also measured there). `.npz`: every
-    `stride`-th sample, weights scaled so their total is kept. Missing samples stay NaN.
+    `.binary` and materials: one sample per MERL cell (every `stride`-th per axis). A file's
+    cells are placed at the bin position its sidecar records ("centre" without one) unless
+    `bin_position` names another, which is then used with a `brdf.InputWarning`; a material
+    is measured and placed at `bin_position` ("centre" when None). The samples' metadata
+    ``bin_position`` is the one used. `.npz`: every `stride`-th sample, weights scaled so
+    their total is kept. Missing samples stay NaN.
     """
-    if not isinstance(stride, int | np.integer) or stride < 1:
+    if not isinstance(stride, int | np.integer) or isinstance(stride, bool) or stride < 1:
         raise InvalidParameterError(f"stride: {stride!r}, expected an integer >= 1")
     path = _data_path(spec)
     if path is not None and path.suffix.lower() == ".npz":
@@ -83,7 +87,7 @@ def synthesize(
     *,
     n_samples: int | None = None,
     strategy: str = "uniform",
-    bin_position: str = "centre",
+    bin_position: str | None = None,
     noise: float = 0.0,
     missing_fraction: float = 0.0,
     clamp: float | None = None,
@@ -92,8 +96,8 @@ def synthesize(
     """Measure a material: a MERL table, or `n_samples` scattered samples when given."""
     if n_samples is None:
         return measure_merl(
-            spec, bin_position=bin_position, noise=noise, missing_fraction=missing_fraction,
-            clamp=clamp, seed=seed,
+            spec, bin_position=bin_position or "centre", noise=noise,
+            missing_fraction=missing_fraction, clamp=clamp, seed=seed,
         )  # fmt: skip
     return measure_samples(
         spec, n_samples, strategy=strategy, noise=noise, missing_fraction=missing_fraction,

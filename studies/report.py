@@ -31,8 +31,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from brdf.checks import check_stride
-from brdf.errors import InvalidParameterError, OutputError
-from brdf.outputs import write_text_atomic
+from brdf.errors import InvalidParameterError
+from brdf.outputs import prepare_output_dir, write_text_atomic
 from brdf.registry import MODELS, get_model
 from fitting import FitOptions, fit, write_tables
 from fitting.tables import params_rows
@@ -224,7 +224,7 @@ def build_report(
     scenes: Sequence[str] | str = DEFAULT_SCENES,
     settings: RenderSettings = DEFAULT_REPORT_SETTINGS,
     stride: int = DEFAULT_STRIDE,
-    bin_position: str = "centre",
+    bin_position: str | None = None,
     lobe_scale: str = "both",
     slice_scale: str = "cbrt",
     progress: bool = True,
@@ -250,11 +250,7 @@ def build_report(
         options or FitOptions(), parse_scene_list(scenes) if scenes else (), settings,
         stride, bin_position, lobe_scale, slice_scale,
     )  # fmt: skip
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"{out}: cannot create the report directory ({exc.strerror})") from exc
+    out = prepare_output_dir(out_dir)
     steps = len(STAGES) if plan.scenes else len(STAGES) - 1
     reports: list[MaterialReport] = []
     show = progress and sys.stderr.isatty()

@@ -7,11 +7,10 @@ import io
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, fields
-from pathlib import Path
 
 import numpy as np
 
-from brdf.outputs import atomic_output, write_text_atomic
+from brdf.outputs import atomic_output, prepare_output_dir, write_text_atomic
 
 from .tradeoff import TradeoffPoint
 
@@ -103,8 +102,7 @@ def write_tradeoff(points: Sequence[TradeoffPoint], out_dir, *, title: str = "")
     render RMSE against fit time) into `out_dir` atomically; returns name -> path."""
     from matplotlib.figure import Figure
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_output_dir(out_dir)
     paths = {"csv": out / "tradeoff.csv", "md": out / "tradeoff.md", "png": out / "tradeoff.png"}
     write_text_atomic(paths["csv"], tradeoff_csv(points))
     heading = f"# Speed against accuracy{': ' + title if title else ''}\n\n"
