@@ -23,7 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--material", default=None, help="only this material's records")
     parser.add_argument("--model", default=None, help="only this model's records")
     parser.add_argument("--scene", default="three-lights",
-                        help="scene whose lights the d3d9 export uses (default three-lights)")  # fmt: skip
+                        help="the d3d9 export's scene (default three-lights)")  # fmt: skip
     parser.add_argument("--no-force", action="store_true", help="refuse to replace files")
     parser.set_defaults(func=run)
 

@@ -30,7 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     options.add_render_options(parser, spp_default=256, size="256x256")
     options.add_seed(parser)
     parser.add_argument("--supersample", type=options.count("--supersample", 1, 8), default=4,
-                        help="s x s raster samples per pixel, box filtered (default 4)")  # fmt: skip
+                        help="s x s samples per pixel, box filtered (default 4)")  # fmt: skip
     parser.add_argument("--no-clamp", action="store_true",
                         help="d3d9 lighting: do not clamp colours to [0, 1]")  # fmt: skip
     parser.add_argument("--compare", action="store_true",

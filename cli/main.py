@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 
 from brdf.errors import BRDFError
 
@@ -22,6 +23,8 @@ COMMANDS = (
     "synth",
     "fit",
     "render",
+    "export",
+    "raster",
     "usage",
     "report",
     "bench",
@@ -69,7 +72,9 @@ def main(argv: list[str] | None = None) -> int:
             parser.print_help()
             return 2
         command = f"brdf-fit {args.command}"
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning(command)
+            return int(args.func(args) or 0)
     except UsageError as exc:
         print(f"{exc.prog}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
@@ -79,6 +84,15 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{command}: interrupted", file=sys.stderr)
         return 130
+
+
+def _one_line_warning(command: str):
+    """A `warnings.showwarning` that prints one line: "<command>: warning: <message>"."""
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        print(f"{command}: warning: {_one_line(message)}", file=sys.stderr)
+
+    return show
 
 
 def _one_line(exc: BaseException) -> str:

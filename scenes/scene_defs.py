@@ -1,11 +1,17 @@
 """The comparison scenes: a unit sphere (or a low-polygon one) under a few light set-ups.
 
 Every scene has the same camera (perspective, 30 degree field of view, 4.2 units in front of
-the sphere on +z, y up), a black background (emitters hidden from the camera), a box pixel filter and Mitsuba's ``direct``
-integrator: one bounce of light, with emitter and BSDF sampling combined by MIS. A single
-convex object cannot light itself, so ``direct`` gives the same image as ``path`` and is
-cheaper; under delta lights (point, spot, directional) the only noise is pixel
-anti-aliasing, under the constant environment it is Monte-Carlo noise of the BSDF's sampling.
+the sphere on +z, y up), a black background (emitters hidden from the camera), a box pixel
+filter and Mitsuba's ``direct`` integrator: one bounce of light, with emitter and BSDF
+sampling combined by MIS. A single convex object cannot light itself, so ``direct`` gives
+the same image as ``path`` and is cheaper; under delta lights (point, spot, directional) the
+only noise is pixel anti-aliasing and the choice of one light per sample, under the constant
+environment it is Monte-Carlo noise of the BSDF's sampling.
+
+Each scene's camera and lights are also plain frozen records (`Camera`, `PointLight`,
+`DirectionalLight`, `SpotLight`, `ConstantLight` on `SceneSpec.camera` / `.lights`): the
+Mitsuba dicts are built from them, and the OpenGL rasteriser and the Direct3D 9 export read the
+same numbers.
 """
 
 from __future__ import annotations
@@ -26,19 +32,89 @@ LOWPOLY_SEGMENTS = (8, 12)  # latitude bands, longitude segments
 
 
 @dataclass(frozen=True)
-class SceneSpec:
-    """A named scene: ``build(bsdf, resolution, spp)`` returns a Mitsuba scene dict.
+class Camera:
+    """A pinhole camera as Mitsuba's ``perspective`` + ``look_at``: world units, fov on x."""
 
-    `bsdf` is a Mitsuba BSDF dict, `resolution` (width, height) in pixels, `spp` samples per
-    pixel.
+    origin: tuple[float, float, float]
+    target: tuple[float, float, float]
+    up: tuple[float, float, float]
+    fov_x_deg: float
+
+
+@dataclass(frozen=True)
+class PointLight:
+    """Isotropic point light: `intensity` in W/sr (RGB); irradiance at distance d is I / d^2."""
+
+    name: str
+    position: tuple[float, float, float]
+    intensity: tuple[float, float, float]
+    kind: str = "point"
+
+
+@dataclass(frozen=True)
+class DirectionalLight:
+    """Distant light travelling along `direction` (world); `irradiance` in W/m^2 (RGB)."""
+
+    name: str
+    direction: tuple[float, float, float]
+    irradiance: tuple[float, float, float]
+    kind: str = "directional"
+
+
+@dataclass(frozen=True)
+class SpotLight:
+    """Mitsuba's ``spot``: at `origin` aimed at `target`; `intensity` W/sr on the axis.
+
+    Falloff 1 inside `beam_width_deg`, linear in angle down to 0 at `cutoff_deg` (half-angles).
     """
 
     name: str
-    description: str
-    build: Callable[[Mapping, tuple[int, int], int], dict]
+    origin: tuple[float, float, float]
+    target: tuple[float, float, float]
+    up: tuple[float, float, float]
+    intensity: tuple[float, float, float]
+    cutoff_deg: float
+    beam_width_deg: float
+    kind: str = "spot"
+
+    @property
+    def axis(self) -> tuple[float, float, float]:
+        """Unit direction the spot points along (origin -> target)."""
+        d = np.asarray(self.target, dtype=np.float64) - np.asarray(self.origin, dtype=np.float64)
+        return tuple(float(x) for x in d / np.linalg.norm(d))
 
 
-def _base(resolution: tuple[int, int], spp: int) -> dict:
+@dataclass(frozen=True)
+class ConstantLight:
+    """Uniform environment of `radiance` (RGB, W/(m^2 sr)) from every direction."""
+
+    name: str
+    radiance: tuple[float, float, float]
+    kind: str = "constant"
+
+
+Light = PointLight | DirectionalLight | SpotLight | ConstantLight
+
+CAMERA = Camera((0.0, 0.0, CAMERA_DISTANCE), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), FIELD_OF_VIEW)
+"""The camera of every scene."""
+
+
+def _grey(value: float) -> tuple[float, float, float]:
+    return (value, value, value)
+
+
+THREE_LIGHTS: tuple[Light, ...] = (
+    PointLight("key", (2.5, 2.5, 3.0), _grey(20.0)),
+    DirectionalLight("fill", (1.0, 0.3, -0.6), _grey(0.5)),
+    SpotLight("rim", (-3.0, -1.0, 2.5), (-0.3, -0.3, 0.0), (0.0, 1.0, 0.0), _grey(16.0), 14.0, 9.0),
+)
+AMBIENT_LIGHTS: tuple[Light, ...] = (ConstantLight("environment", _grey(1.0)),)
+# The light comes from +x and slightly behind the sphere: the lit part of the visible side is a
+# crescent at the right limb where both light and view are at grazing angles.
+GRAZING_LIGHTS: tuple[Light, ...] = (DirectionalLight("sun", (-1.0, -0.1, 0.35), _grey(4.0)),)
+
+
+def _base(resolution: tuple[int, int], spp: int, camera: Camera = CAMERA) -> dict:
     mi = load_mitsuba()
     width, height = resolution
     return {
@@ -46,9 +122,9 @@ def _base(resolution: tuple[int, int], spp: int) -> dict:
         "integrator": {"type": "direct", "hide_emitters": True},
         "sensor": {
             "type": "perspective",
-            "fov": FIELD_OF_VIEW,
+            "fov": camera.fov_x_deg,
             "to_world": mi.ScalarTransform4f().look_at(
-                origin=[0, 0, CAMERA_DISTANCE], target=[0, 0, 0], up=[0, 1, 0]
+                origin=list(camera.origin), target=list(camera.target), up=list(camera.up)
             ),
             "film": {
                 "type": "hdrfilm",
@@ -66,47 +142,55 @@ def _sphere(bsdf: Mapping) -> dict:
     return {"type": "sphere", "center": [0, 0, 0], "radius": 1.0, "bsdf": dict(bsdf)}
 
 
-def _rgb(value: float) -> dict:
-    return {"type": "rgb", "value": [value, value, value]}
+def _rgb(value: tuple[float, float, float]) -> dict:
+    return {"type": "rgb", "value": list(value)}
 
 
-def _three_lights() -> dict:
-    mi = load_mitsuba()
-    return {
-        "key": {"type": "point", "position": [2.5, 2.5, 3.0], "intensity": _rgb(20.0)},
-        "fill": {"type": "directional", "direction": [1.0, 0.3, -0.6], "irradiance": _rgb(0.5)},
-        "rim": {
+def light_dict(light: Light) -> dict:
+    """The Mitsuba emitter dict of a light record."""
+    if light.kind == "point":
+        return {
+            "type": "point",
+            "position": list(light.position),
+            "intensity": _rgb(light.intensity),
+        }
+    if light.kind == "directional":
+        return {
+            "type": "directional",
+            "direction": list(light.direction),
+            "irradiance": _rgb(light.irradiance),
+        }
+    if light.kind == "spot":
+        mi = load_mitsuba()
+        return {
             "type": "spot",
             "to_world": mi.ScalarTransform4f().look_at(
-                origin=[-3.0, -1.0, 2.5], target=[-0.3, -0.3, 0.0], up=[0, 1, 0]
+                origin=list(light.origin), target=list(light.target), up=list(light.up)
             ),
-            "intensity": _rgb(16.0),
-            "cutoff_angle": 14.0,
-            "beam_width": 9.0,
-        },
-    }
+            "intensity": _rgb(light.intensity),
+            "cutoff_angle": light.cutoff_deg,
+            "beam_width": light.beam_width_deg,
+        }
+    if light.kind == "constant":
+        return {"type": "constant", "radiance": _rgb(light.radiance)}
+    raise InvalidParameterError(f"unknown light kind {light.kind!r}")
+
+
+def lights_dict(lights: tuple[Light, ...]) -> dict:
+    """Scene-dict entries (name -> emitter dict) of `lights`, in order."""
+    return {light.name: light_dict(light) for light in lights}
 
 
 def build_three_lights(bsdf: Mapping, resolution: tuple[int, int], spp: int) -> dict:
-    return {**_base(resolution, spp), "sphere": _sphere(bsdf), **_three_lights()}
+    return {**_base(resolution, spp), "sphere": _sphere(bsdf), **lights_dict(THREE_LIGHTS)}
 
 
 def build_ambient(bsdf: Mapping, resolution: tuple[int, int], spp: int) -> dict:
-    return {
-        **_base(resolution, spp),
-        "sphere": _sphere(bsdf),
-        "environment": {"type": "constant", "radiance": _rgb(1.0)},
-    }
+    return {**_base(resolution, spp), "sphere": _sphere(bsdf), **lights_dict(AMBIENT_LIGHTS)}
 
 
 def build_grazing(bsdf: Mapping, resolution: tuple[int, int], spp: int) -> dict:
-    # The light comes from +x and slightly behind the sphere: the lit part of the visible
-    # side is a crescent at the right limb where both light and view are at grazing angles.
-    return {
-        **_base(resolution, spp),
-        "sphere": _sphere(bsdf),
-        "sun": {"type": "directional", "direction": [-1.0, -0.1, 0.35], "irradiance": _rgb(4.0)},
-    }
+    return {**_base(resolution, spp), "sphere": _sphere(bsdf), **lights_dict(GRAZING_LIGHTS)}
 
 
 def uv_sphere(latitude_bands: int, longitude_segments: int) -> tuple[np.ndarray, np.ndarray]:
@@ -155,10 +239,28 @@ def _lowpoly(face_normals: bool) -> Callable[[Mapping, tuple[int, int], int], di
         return {
             **_base(resolution, spp),
             "sphere": lowpoly_mesh(bsdf, face_normals=face_normals),
-            **_three_lights(),
+            **lights_dict(THREE_LIGHTS),
         }
 
     return build
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """A named scene: ``build(bsdf, resolution, spp)`` returns a Mitsuba scene dict.
+
+    `bsdf` is a Mitsuba BSDF dict, `resolution` (width, height) in pixels, `spp` samples per
+    pixel. `lights`, `camera` and `geometry` are the same scene as plain data, read by the
+    OpenGL rasteriser and the Direct3D 9 export.
+    """
+
+    name: str
+    description: str
+    build: Callable[[Mapping, tuple[int, int], int], dict]
+    lights: tuple[Light, ...] = ()
+    camera: Camera = CAMERA
+    geometry: str = "sphere"
+    """``sphere`` (the analytic unit sphere), ``lowpoly-flat`` or ``lowpoly-smooth``."""
 
 
 SCENES: Mapping[str, SceneSpec] = MappingProxyType(
@@ -170,26 +272,35 @@ SCENES: Mapping[str, SceneSpec] = MappingProxyType(
                 "sphere lit by a point key light, a directional fill and a spot rim light "
                 "(14 deg cutoff, 9 deg beam width)",
                 build_three_lights,
+                THREE_LIGHTS,
             ),
             SceneSpec(
-                "ambient", "sphere under a uniform white environment (radiance 1)", build_ambient
+                "ambient",
+                "sphere under a uniform white environment (radiance 1)",
+                build_ambient,
+                AMBIENT_LIGHTS,
             ),
             SceneSpec(
                 "grazing",
                 "sphere lit from the side and slightly behind: a crescent at grazing light and view",
                 build_grazing,
+                GRAZING_LIGHTS,
             ),
             SceneSpec(
                 "lowpoly-flat",
                 f"{LOWPOLY_SEGMENTS[0]}x{LOWPOLY_SEGMENTS[1]} UV sphere with face normals "
                 "(faceting), three lights",
                 _lowpoly(True),
+                THREE_LIGHTS,
+                geometry="lowpoly-flat",
             ),
             SceneSpec(
                 "lowpoly-smooth",
                 f"{LOWPOLY_SEGMENTS[0]}x{LOWPOLY_SEGMENTS[1]} UV sphere with smooth normals "
                 "(Mach bands at the edges), three lights",
                 _lowpoly(False),
+                THREE_LIGHTS,
+                geometry="lowpoly-smooth",
             ),
         )
     }

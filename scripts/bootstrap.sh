@@ -44,6 +44,11 @@ have_llvm() {
 have_llvm || apt_install libllvm19
 # Mitsuba's wheel links libatomic, which a minimal Debian may lack.
 any_file '/usr/lib/*-linux-gnu/libatomic.so.1' '/lib/*-linux-gnu/libatomic.so.1' || apt_install libatomic1
+# The real-time half: Mesa's llvmpipe through headless EGL, and the Khronos shader compilers.
+{ any_file '/usr/lib/*-linux-gnu/libEGL.so.1' && any_file '/usr/lib/*-linux-gnu/libEGL_mesa.so.0' \
+    && any_file '/usr/lib/*-linux-gnu/dri/swrast_dri.so'; } || apt_install libegl1 libegl-mesa0 libgl1-mesa-dri
+command -v glslangValidator >/dev/null 2>&1 || apt_install glslang-tools
+command -v spirv-cross >/dev/null 2>&1 || apt_install spirv-cross
 
 # Virtual environment with the package installed; reinstalled only when pyproject.toml changes.
 [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv

@@ -1,0 +1,125 @@
+"""The one source of each model's shader code: a GLSL snippet per registry model.
+
+A snippet is the body of ``vec3 brdf(vec3 wi, vec3 wo)`` in the local frame (z = normal, both
+unit, pointing away from the surface), returning f_r in 1/sr without the cosine, 0 at or
+below the horizon. Parameters appear as ``${name}`` placeholders (``${kd}``, ``${exponent}``)
+that each target replaces by its own spelling: a ``const`` (GLSL, HLSL) or a uniform (BRDF
+Explorer). Snippets use only the subset that GLSL 330, GLSL ES 3.00 and HLSL share after
+`export.hlsl`'s token translation: ``vec3``/``vec2``, ``dot``, ``exp``, ``log``, ``min``,
+``max``, ``clamp``, ``inversesqrt``, swizzles, three-argument vector constructors.
+
+Precision (float32): lobes are written with tan^2(theta_h) = |h_xy|^2 / h_z^2 of the
+unnormalised half vector and 1 - r.wo = |r - wo|^2 / 2, through a series ``brdf_log1p``, so
+that exponents up to 1e6 and roughness down to 1e-4 keep their float32 accuracy near the peak
+(1 - cos computed as a difference would lose it).
+
+Adding a model is one entry in `SNIPPETS`.
+"""
+
+from __future__ import annotations
+
+import string
+from collections.abc import Mapping
+from types import MappingProxyType
+
+import numpy as np
+
+from brdf import BRDFModel, UnknownNameError, get_model
+
+PRELUDE = """\
+const float BRDF_PI = 3.14159265358979;
+
+// log(1 + t) for t > -1, accurate to float32 rounding also for |t| << 1.
+float brdf_log1p(float t) {
+    if (abs(t) < 1e-2) {
+        return t * (1.0 - t * (0.5 - t * (1.0 / 3.0 - t * 0.25)));
+    }
+    return log(1.0 + t);
+}
+"""
+
+_HORIZON = """\
+    if (wi.z <= 0.0 || wo.z <= 0.0) {
+        return vec3(0.0, 0.0, 0.0);
+    }
+"""
+
+SNIPPETS: Mapping[str, str] = MappingProxyType(
+    {
+        "lambert": _HORIZON
+        + """\
+    return ${kd} / BRDF_PI;
+""",
+        "phong": _HORIZON
+        + """\
+    vec3 r = vec3(-wi.x, -wi.y, wi.z);
+    vec3 d = r - wo;
+    float one_minus_cos = 0.5 * dot(d, d);
+    float lobe = 0.0;
+    if (one_minus_cos < 1.0) {
+        lobe = (${exponent} + 2.0) / (2.0 * BRDF_PI)
+            * exp(${exponent} * brdf_log1p(-one_minus_cos));
+    }
+    return ${kd} / BRDF_PI + ${ks} * lobe;
+""",
+        "blinn-phong": _HORIZON
+        + """\
+    vec3 h = wi + wo;
+    float tan2 = dot(h.xy, h.xy) / (h.z * h.z);
+    float lobe = (${exponent} + 8.0) / (8.0 * BRDF_PI)
+        * exp(-0.5 * ${exponent} * brdf_log1p(tan2));
+    return ${kd} / BRDF_PI + ${ks} * lobe;
+""",
+        "torrance-sparrow": _HORIZON
+        + """\
+    // From the unnormalised half vector v = wi + wo: tan^2(theta_h) = |v_xy|^2 / v_z^2,
+    // wo . h = |v| / 2, V-cavity 2 cos_h cos_o / (wo . h) = 4 v_z cos_o / |v|^2.
+    vec3 v = wi + wo;
+    float n2 = max(dot(v, v), 4e-18);
+    float tan2 = dot(v.xy, v.xy) / (v.z * v.z);
+    float inv_m2 = 1.0 / (${roughness} * ${roughness});
+    // Beckmann D = exp(-tan^2 / m^2) / (pi m^2 cos^4), with 1 / cos^4 = (1 + tan^2)^2
+    float d = exp(-tan2 * inv_m2) * (1.0 + tan2) * (1.0 + tan2) * inv_m2 / BRDF_PI;
+    float wo_h = max(0.5 * sqrt(n2), 1e-9);
+    float g = min(1.0, min(4.0 * v.z * wo.z / n2, 4.0 * v.z * wi.z / n2));
+    float s = clamp(1.0 - wo_h, 0.0, 1.0);
+    float f = ${f0} + (1.0 - ${f0}) * (s * s * s * s * s);
+    return ${kd} / BRDF_PI + ${ks} * (d * g * f * 0.25 / wi.z / wo.z);
+""",
+    }
+)
+"""Registry model name -> GLSL body of ``brdf(wi, wo)`` with ``${parameter}`` placeholders."""
+
+
+def snippet(model: str | BRDFModel) -> str:
+    """The snippet of `model`; `UnknownNameError` when the model has none yet."""
+    m = get_model(model)
+    try:
+        return SNIPPETS[m.name]
+    except KeyError:
+        raise UnknownNameError(
+            f"model {m.name!r} has no shader snippet (have {', '.join(SNIPPETS)})"
+        ) from None
+
+
+def const_name(parameter: str) -> str:
+    """Shader constant of a parameter: ``kd`` -> ``BRDF_KD``."""
+    return "BRDF_" + parameter.upper()
+
+
+def format_float(x: float) -> str:
+    """The shortest literal valid in GLSL and HLSL that round-trips the float32 value of x."""
+    text = str(np.float32(x))
+    if "e" not in text and "." not in text:
+        text += ".0"
+    return text
+
+
+def brdf_body(model: str | BRDFModel, names: Mapping[str, str]) -> str:
+    """The body of `model`'s snippet with each ``${parameter}`` replaced by ``names[parameter]``."""
+    return string.Template(snippet(model)).substitute(names)
+
+
+def checked_params(model: str | BRDFModel, params: Mapping[str, object]) -> dict[str, np.ndarray]:
+    """`model.validate(params)`: float64 arrays, RGB parameters of shape (3,)."""
+    return get_model(model).validate(params)

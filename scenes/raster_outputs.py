@@ -1,0 +1,154 @@
+"""`brdf-fit raster` as a library call: rasterise fitted records, optionally beside Mitsuba.
+
+Writes, under ``out_dir/<material>/``: ``<scene>.<model>.<shading>[.d3d9].exr`` and ``.png``;
+with `compare`, Mitsuba's render of the same fit (``<scene>.<model>.mitsuba.exr/.png``), a
+figure raster | Mitsuba | error (``<scene>.<model>.<shading>[.d3d9].compare.png``), and
+``out_dir/errors.json`` + ``errors.md`` with the fields of `render`'s error records (material,
+model, label, scene, psnr, rmse, relative_l2, peak, spp, seed, resolution) plus shading,
+lighting and the timings of both renderers (``raster_s`` excludes the one-off GL set-up
+``raster_setup_s``: shader compile and mesh upload).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from brdf.errors import OutputError
+
+from .raster import RasterOptions, rasterize
+
+
+@dataclass(frozen=True)
+class RasterRun:
+    """What `raster_records` did: one error/timing record per image, and the written paths."""
+
+    records: tuple[dict, ...]
+    paths: tuple[Path, ...]
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in str(name))
+
+
+def comparison_figure(raster: np.ndarray, mitsuba: np.ndarray, errors: Mapping, title: str):
+    """Matplotlib figure: raster | Mitsuba | |raster - Mitsuba| (mean over RGB)."""
+    from matplotlib.figure import Figure
+
+    from . import error_map, tone_map
+
+    fig = Figure(figsize=(9.0, 3.4), layout="constrained")
+    axes = fig.subplots(1, 3)
+    axes[0].imshow(tone_map(raster))
+    axes[0].set_title("OpenGL raster", fontsize=9)
+    axes[1].imshow(tone_map(mitsuba))
+    axes[1].set_title("Mitsuba (path traced)", fontsize=9)
+    heat = axes[2].imshow(error_map(mitsuba, raster), cmap="inferno")
+    psnr = "inf" if errors["psnr"] is None else f"{errors['psnr']:.1f}"
+    axes[2].set_title(f"|error|  PSNR {psnr} dB, rel. L2 {errors['relative_l2']:.4f}", fontsize=8)
+    fig.colorbar(heat, ax=axes[2], shrink=0.8)
+    for ax in axes:
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.suptitle(title, fontsize=9)
+    return fig
+
+
+def _save(fig, path: Path, force: bool) -> None:
+    from brdf.outputs import atomic_output
+
+    with atomic_output(path, force=force) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+
+
+def raster_records(
+    records: Sequence[Mapping],
+    scene_name: str,
+    options: RasterOptions,
+    out_dir: str | os.PathLike,
+    *,
+    compare: bool = False,
+    spp: int = 256,
+    seed: int = 0,
+    force: bool = True,
+) -> RasterRun:
+    """Rasterise each params record in `scene_name`; with `compare`, render it with Mitsuba too."""
+    from . import get_scene, model_bsdf_dict, write_errors, write_exr, write_png
+    from .gl import renderer_name
+
+    get_scene(scene_name)
+    for r in records:
+        model_bsdf_dict(r["model"], r["params"])  # validates before anything is written
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{out}: cannot create the output directory ({exc.strerror})") from exc
+    tag = options.shading + (".d3d9" if options.lighting == "d3d9" else "")
+    results, paths = [], []
+    for r in records:
+        material, model = str(r.get("material", "material")), r["model"]
+        folder = out / _safe(material)
+        folder.mkdir(exist_ok=True)
+        start = time.perf_counter()
+        raster = rasterize(scene_name, model, r["params"], options)
+        total = time.perf_counter() - start
+        stem = folder / f"{scene_name}.{_safe(model)}.{tag}"
+        write_exr(f"{stem}.exr", raster.image, force=force)
+        write_png(f"{stem}.png", raster.image, force=force)
+        paths += [Path(f"{stem}.exr"), Path(f"{stem}.png")]
+        entry = {
+            "material": material,
+            "model": model,
+            "label": f"{model} ({tag})",
+            "scene": scene_name,
+            "shading": options.shading,
+            "lighting": options.lighting,
+            "resolution": list(options.resolution),
+            "supersample": options.supersample,
+            "raster_s": round(raster.draw_s, 4),
+            "raster_setup_s": round(raster.setup_s, 4),
+            "raster_total_s": round(total, 4),
+            "renderer": renderer_name(),
+            "fit_status": r.get("status"),
+        }
+        if compare:
+            entry.update(
+                _compare(scene_name, r, raster.image, options, spp, seed, folder, tag, force, paths)
+            )
+        results.append(entry)
+    if compare:
+        paths += write_errors(out, results, force=force)
+    return RasterRun(tuple(results), tuple(paths))
+
+
+def _compare(scene_name, record, image, options, spp, seed, folder, tag, force, paths) -> dict:
+    from . import image_errors, model_bsdf_dict, render, write_exr, write_png
+
+    model = record["model"]
+    start = time.perf_counter()
+    mitsuba = render(
+        scene_name,
+        model_bsdf_dict(model, record["params"]),
+        spp=spp,
+        resolution=tuple(options.resolution),
+        seed=seed,
+    )
+    seconds = time.perf_counter() - start
+    stem = folder / f"{scene_name}.{_safe(model)}"
+    write_exr(f"{stem}.mitsuba.exr", mitsuba, force=force)
+    write_png(f"{stem}.mitsuba.png", mitsuba, force=force)
+    e = image_errors(mitsuba, image)
+    psnr = e["psnr"] if math.isfinite(e["psnr"]) else None
+    errors = {"rmse": e["rmse"], "psnr": psnr, "relative_l2": e["relative_l2"], "peak": e["peak"]}
+    title = f"{record.get('material')} / {model} - {scene_name}, {tag} ({spp} spp Mitsuba)"
+    figure = Path(f"{stem}.{tag}.compare.png")
+    _save(comparison_figure(image, mitsuba, errors, title), figure, force)
+    paths += [Path(f"{stem}.mitsuba.exr"), Path(f"{stem}.mitsuba.png"), figure]
+    return {**errors, "spp": int(spp), "seed": int(seed), "mitsuba_s": round(seconds, 4)}
