@@ -33,7 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--noise", type=options.finite("--noise", 0.0, 10.0), default=DEFAULT_NOISE,
                         help=f"multiplicative noise of the synthesised table (default {DEFAULT_NOISE})")  # fmt: skip
     options.add_seed(parser)
-    parser.add_argument("--solver", default="levenberg-marquardt",
+    parser.add_argument("--solver", default="auto",
                         help=f"one of {', '.join(options.SOLVER_NAMES)}")  # fmt: skip
     parser.add_argument("--precision", default="float64", help="float64 or float32")
     parser.add_argument("--no-baseline", action="store_true", help="skip scipy (ours only)")

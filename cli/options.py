@@ -15,7 +15,7 @@ from brdf.errors import BRDFError
 from brdf.merl import BIN_POSITIONS
 
 METRIC_NAMES = ("ngan", "log", "cbrt")
-SOLVER_NAMES = ("levenberg-marquardt", "gauss-newton", "dogleg", "bfgs")
+SOLVER_NAMES = ("auto", "levenberg-marquardt", "gauss-newton", "dogleg", "bfgs")
 
 
 def argument_type(parse):
@@ -87,7 +87,7 @@ def add_fit_options(parser: argparse.ArgumentParser, *, grazing_default: str = "
     """The options of `fitting.FitOptions`; read them back with `fit_options`."""
     group = parser.add_argument_group("fit options")
     group.add_argument("--metric", default="ngan", help=f"one of {', '.join(METRIC_NAMES)}")
-    group.add_argument("--solver", default="levenberg-marquardt",
+    group.add_argument("--solver", default="auto",
                        help=f"one of {', '.join(SOLVER_NAMES)}")  # fmt: skip
     group.add_argument("--restarts", type=count("--restarts", 0, 1000), default=2,
                        help="seeded restarts besides the data-driven start (default 2)")  # fmt: skip

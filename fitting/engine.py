@@ -112,14 +112,21 @@ def _run_start(start: Mapping, stages, arrays_per_stage, dtype, runner: _Runner)
         u0 = {
             k: transforms[k].to_unconstrained(params[k]).astype(dtype) for k in problem.search_names
         }
-        out = search(
-            problem, u0, arrays, transforms, dtype, lambda p, u, a: runner("solve", p, u, a)
-        )
+        if _search_method(problem) == "newton":
+            out = runner("newton", problem, u0, arrays)
+        else:
+            out = search(
+                problem, u0, arrays, transforms, dtype, lambda p, u, a: runner("solve", p, u, a)
+            )
         iterations += int(out["steps"])
         params = {k: np.asarray(v, dtype=np.float64) for k, v in out["params"].items()}
         if solve_outcome(out["result"])[0] != "successful":
             break
     return _StartRun(float(out["loss"]), iterations, params, out)
+
+
+def _search_method(problem: Problem) -> str:
+    return problem.solver.search_method(len(problem.search_names), problem.projection)
 
 
 def _best(runs: Sequence[_StartRun], floor: float) -> tuple[_StartRun, int]:
@@ -158,7 +165,18 @@ def fit(
     metadata = dict(samples.metadata or {})
     material = material or str(metadata.get("material", "unnamed"))
     rows = fit_rows(samples, weights, options.grazing_cutoff_deg, material)
+    return _fit_rows(model, rows, options, material, metadata, t_start)
 
+
+def _fit_rows(
+    model: BRDFModel,
+    rows: FitRows,
+    options: FitOptions,
+    material: str,
+    metadata: Mapping,
+    t_start: float,
+) -> FitResult:
+    """The fit of `model` to the fitted rows (see `fit`); `t_start` starts its clock."""
     stages = _stages(model, options)
     dtype = np.float64 if options.x64 else np.float32
     runner = _Runner(options.x64)
@@ -225,6 +243,7 @@ def _record_extras(options: FitOptions, metadata, rows, stages, arrays, thinning
     return {
         "bin_position": metadata.get("assumed_bin_position", metadata.get("bin_position")),
         "solver": options.solver,
+        "search": _search_method(stages[-1]) if stages[-1].search_names else "closed form",
         "max_steps": options.max_steps,
         "n_samples": len(rows),
         "grazing_cutoff_deg": float(options.grazing_cutoff_deg),
@@ -253,14 +272,18 @@ def fit_many(
     progress: Callable[[FitResult], None] | None = None,
 ) -> list[FitResult]:
     """Fit every model to every (material name, data) pair; one `FitResult` per (data,
-    model), in that order. `progress`, if given, is called with each finished result."""
+    model), in that order. `progress`, if given, is called with each finished result. The
+    fitted rows of a data set are selected once for all models (so `time_s` of each fit
+    leaves that shared selection out)."""
     models = [get_model(m) for m in models]
     options = options or FitOptions()
     results = []
     for name, data in datasets:
         samples = as_samples(data)
+        metadata = dict(samples.metadata or {})
+        rows = fit_rows(samples, None, options.grazing_cutoff_deg, name)  # shared by the models
         for model in models:
-            result = fit(model, samples, options, material=name)
+            result = _fit_rows(model, rows, options, name, metadata, time.perf_counter())
             results.append(result)
             if progress is not None:
                 progress(result)

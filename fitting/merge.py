@@ -37,9 +37,24 @@ def _group_ids(keys: np.ndarray, limit: int) -> tuple[np.ndarray, np.ndarray] | 
 
     Exact, in O(N): rows are hashed into a table; a row whose key equals its slot owner's
     joins that slot's group, and the few rows whose key lost a collision are grouped by
-    sorting.
+    sorting. Where equal keys come in runs of consecutive rows (the MERL grid's theta_h
+    slabs), only one row per run is hashed.
     """
     bits = np.ascontiguousarray(keys, dtype=np.float64).view(np.uint64) >> np.uint64(12)
+    n = len(bits)
+    if n >= 64:
+        starts = np.flatnonzero(np.r_[True, np.any(bits[1:] != bits[:-1], axis=1)])
+        if len(starts) <= n // 8:
+            grouped = _hashed_group_ids(bits[starts], limit)
+            if grouped is None:
+                return None
+            run_group, run_first = grouped
+            return np.repeat(run_group, np.diff(np.r_[starts, n])), starts[run_first]
+    return _hashed_group_ids(bits, limit)
+
+
+def _hashed_group_ids(bits: np.ndarray, limit: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """`_group_ids` of the key bits (N, k) by hashing every row."""
     n = len(bits)
     if n >= 64 and _hash_groups(bits[::4])[3] > limit:  # a subset has no more groups
         return None

@@ -145,7 +145,7 @@ def _optimise(residual, u0: dict, data: dict, problem: Problem):
     return sol.value, sol.stats["num_steps"], sol.result
 
 
-def _losses(problem: Problem, params: dict, data: dict):
+def losses(problem: Problem, params: dict, data: dict):
     """(params with the closed-form albedos, loss, rmse, relative error) at `params`."""
     if problem.projection:
         kd, ks, b2 = albedos(problem, params, data)
@@ -179,7 +179,7 @@ def _solve(u0: dict, data: dict, problem: Problem) -> dict:
             return jnp.sum(r * r)
 
         bound_gradient = jax.grad(loss_of_fixed)(data["fixed"])
-    params, loss, rmse, rel = _losses(problem, physical(transforms, u, data), data)
+    params, loss, rmse, rel = losses(problem, physical(transforms, u, data), data)
     return {
         "u": u,
         "params": params,
@@ -217,6 +217,16 @@ _solve_jit = jax.jit(_solve, static_argnames=("problem",))
 _se_jit = jax.jit(_standard_errors, static_argnames=("problem",))
 
 
+def _kernel(kind: str):
+    """The jitted function of a solve `kind`: "solve" (optimistix), "newton" (the exact 1-D
+    search of `fitting.newton`) or "se" (standard errors)."""
+    if kind == "newton":
+        from .newton import newton_solve
+
+        return jax.jit(newton_solve, static_argnames=("problem",))
+    return _solve_jit if kind == "solve" else _se_jit
+
+
 def _signature(tree) -> tuple:
     leaves, treedef = jax.tree_util.tree_flatten(tree)
     return treedef, tuple((leaf.shape, str(leaf.dtype)) for leaf in leaves)
@@ -232,7 +242,7 @@ def _compiled(kind: str, problem: Problem, sig_a: tuple, sig_b: tuple, x64: bool
             treedef, [jax.ShapeDtypeStruct(s, jnp.dtype(d)) for s, d in leaves]
         )
 
-    fn = _solve_jit if kind == "solve" else _se_jit
+    fn = _kernel(kind)
     t0 = time.perf_counter()
     with jax.enable_x64(x64):
         compiled = fn.lower(structs(sig_a), structs(sig_b), problem=problem).compile()

@@ -1,7 +1,10 @@
-"""Solver configurations: the four optimistix solvers a fit can use, by name.
+"""Solver configurations: the solvers a fit can use, by name.
 
 Least-squares solvers (Levenberg-Marquardt, Gauss-Newton, dogleg) act on the residual
-vector; BFGS minimises half the sum of squares of the same residual.
+vector; BFGS minimises half the sum of squares of the same residual. "auto" (the default)
+searches the lobe's shape under variable projection (kd, ks in closed form) by the exact
+Newton search of `fitting.newton`, and joint searches of every parameter (the "log" and
+"cbrt" metrics, or projection off) by Levenberg-Marquardt.
 """
 
 from __future__ import annotations
@@ -10,8 +13,9 @@ from dataclasses import dataclass
 
 from brdf.errors import InvalidParameterError, UnknownNameError
 
-SOLVERS: tuple[str, ...] = ("levenberg-marquardt", "gauss-newton", "dogleg", "bfgs")
-DEFAULT_SOLVER = "levenberg-marquardt"
+SOLVERS: tuple[str, ...] = ("auto", "levenberg-marquardt", "gauss-newton", "dogleg", "bfgs")
+DEFAULT_SOLVER = "auto"
+NEWTON_MAX_SEARCHED = 2
 
 
 @dataclass(frozen=True)
@@ -33,6 +37,16 @@ class SolverConfig:
     def least_squares(self) -> bool:
         return self.name != "bfgs"
 
+    def search_method(self, n_searched: int, projection: bool) -> str:
+        """The method that searches `n_searched` parameters: "newton" for "auto" under
+        variable projection (at most NEWTON_MAX_SEARCHED parameters), else the solver's own
+        name ("auto": Levenberg-Marquardt)."""
+        if self.name == "auto":
+            if projection and 0 < n_searched <= NEWTON_MAX_SEARCHED:
+                return "newton"
+            return "levenberg-marquardt"
+        return self.name
+
     def build(self, *, normal_equations: bool = False):
         """The optimistix solver object.
 
@@ -46,7 +60,7 @@ class SolverConfig:
         import lineax as lx
         import optimistix as optx
 
-        if self.name == "levenberg-marquardt":
+        if self.name in ("auto", "levenberg-marquardt"):
             linear_solver = lx.Normal(lx.Cholesky()) if normal_equations else lx.QR()
             return optx.LevenbergMarquardt(
                 rtol=self.rtol, atol=self.atol, linear_solver=linear_solver

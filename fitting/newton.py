@@ -1,0 +1,147 @@
+"""Exact Newton search for variable-projection problems: the lobe's shape parameters (the
+exponent of Phong and Blinn-Phong; roughness and f0 of Torrance-Sparrow) with kd and ks in
+closed form.
+
+After the closed-form albedos the loss L(u) is a function of the p <= 2 searched variables
+only, and it depends on them only through five sums over the rows, S = (b1.b2, b2.b2,
+b2.ya_c) with b2 = s2 * lobe(u): L = F(S). One pass over the rows gives S, its Jacobian and
+its Hessian from the lobe's first and second derivatives (elementwise, forward mode); the
+gradient and the exact Hessian of L follow from the derivatives of F on those five numbers.
+So a step costs about one pass over the rows and the search converges quadratically, where
+Gauss-Newton and Levenberg-Marquardt converge only linearly on data the model does not fit
+exactly (large residuals: Phong on a metal took 17 full-grid steps, Newton takes 3).
+
+Steps are taken in the solver's variables u (the sine transforms of `transforms`, each u in
+[-pi/2, pi/2] covering the parameter's range, so a bound optimum is an interior point of
+zero slope) and safeguarded: a Hessian that is not positive definite is shifted until it is,
+a step is at most MAX_STEP long, and a step that does not lower the loss is halved up to
+HALVINGS times. Converged when the accepted step is below atol + rtol |u|, the gradient
+vanishes, or no halving lowers the loss (the minimum at rounding level).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+
+from .problem import Problem
+from .solve import losses, nnls2, physical, residual_fn
+
+MAX_STEP = 0.5
+HALVINGS = 8
+
+
+def _loss_derivatives(problem: Problem, data: dict):
+    """u (p,) -> (L, gradient (p,), Hessian (p, p)) of the projected loss."""
+    _, transforms = residual_fn(problem)
+    names = problem.search_names
+    b1, ya, s2 = data["b1"], data["ya"], data["s2"]
+    lobe_fn = problem.form.core if "constant" in data else problem.form.lobe
+    g11 = jnp.sum(b1 * b1)
+    h1 = jnp.sum(b1 * ya, axis=-1)
+    constant = jnp.sum(ya * ya) + data.get("constant", 0.0)
+
+    def lobe(u):
+        shape = physical(transforms, dict(zip(names, u, strict=True)), data)
+        return s2 * lobe_fn(shape, data["features"])
+
+    def sums(b, c):  # (b1.b, c.b, ya_c.b): S of b2 = b, c = b; its derivatives otherwise
+        return jnp.concatenate([jnp.stack([jnp.sum(b1 * b), jnp.sum(c * b)]), ya @ b])
+
+    def loss_of_sums(s):
+        kd, ks = nnls2(g11, s[0], s[1], h1, s[2:])
+        quadratic = kd * kd * g11 + 2.0 * kd * ks * s[0] + ks * ks * s[1]
+        return jnp.sum(quadratic - 2.0 * (kd * h1 + ks * s[2:])) + constant
+
+    def derivatives(u):
+        b2 = lobe(u)
+        jac = jax.jacfwd(lobe)(u)  # (N, p)
+        hess = jax.jacfwd(jax.jacfwd(lobe))(u)  # (N, p, p)
+        p = len(names)
+        s_u = jnp.stack([sums(jac[:, j], 2.0 * b2) for j in range(p)], axis=1)  # (5, p)
+        products = jnp.einsum("nj,nk->jk", jac, jac)
+        s_uu = jnp.stack(
+            [
+                jnp.stack([sums(hess[:, j, k], 2.0 * b2) for k in range(p)], axis=1)
+                for j in range(p)
+            ],
+            axis=1,
+        )  # (5, p, p)
+        s_uu = s_uu.at[1].add(2.0 * products)
+        value, f_s = jax.value_and_grad(loss_of_sums)(sums(b2, b2))
+        f_ss = jax.hessian(loss_of_sums)(sums(b2, b2))
+        hessian = s_u.T @ f_ss @ s_u + jnp.einsum("a,ajk->jk", f_s, s_uu)
+        return value, f_s @ s_u, hessian
+
+    return derivatives
+
+
+def _direction(gradient, hessian):
+    """The Newton direction of a positive definite shift of the Hessian, at most MAX_STEP."""
+    eigenvalues = jnp.linalg.eigvalsh(hessian)
+    scale = jnp.max(jnp.abs(eigenvalues))
+    shift = jnp.maximum(0.0, 1e-8 * scale - jnp.min(eigenvalues))
+    shifted = hessian + shift * jnp.eye(len(gradient), dtype=hessian.dtype)
+    singular = ~(jnp.min(eigenvalues) + shift > 0)
+    newton = -jnp.linalg.solve(jnp.where(singular, jnp.eye(len(gradient)), shifted), gradient)
+    direction = jnp.where(singular, -gradient, newton)
+    length = jnp.sqrt(jnp.sum(direction * direction))
+    return direction * jnp.minimum(1.0, MAX_STEP / jnp.where(length > 0, length, 1.0))
+
+
+def _step(derivatives, state, atol, rtol):
+    """One safeguarded step from (u, L, gradient, Hessian): the new state and convergence."""
+    u, value, gradient, hessian = state
+    half_pi = jnp.asarray(jnp.pi / 2, u.dtype)
+
+    def try_step(trial_state):
+        k, d, _ = trial_state
+        trial = jnp.clip(u + d, -half_pi, half_pi)
+        return k + 1, d * 0.5, (trial, *derivatives(trial))
+
+    def not_lower(trial_state):
+        k, _, (_, trial_value, _, _) = trial_state
+        return (k < HALVINGS) & ~(trial_value < value)
+
+    first = try_step((0, _direction(gradient, hessian), state))
+    _, _, trial_state = jax.lax.while_loop(not_lower, try_step, first)
+    lower = trial_state[1] < value
+    moved = jnp.max(jnp.abs(trial_state[0] - u))
+    converged = ~lower | (moved <= atol + rtol * jnp.max(jnp.abs(u))) | jnp.all(trial_state[2] == 0)
+    new = jax.tree_util.tree_map(lambda t, s: jnp.where(lower, t, s), trial_state, state)
+    return new, converged
+
+
+def newton_solve(u0: dict, data: dict, problem: Problem) -> dict:
+    """The search from `u0`, with the same outputs as `solve`'s compiled solve."""
+    names = problem.search_names
+    derivatives = _loss_derivatives(problem, data)
+    atol, rtol = problem.solver.atol, problem.solver.rtol
+    u_start = jnp.stack([jnp.asarray(u0[n]) for n in names])
+
+    def body(loop_state):
+        steps, state, _ = loop_state
+        new, converged = _step(derivatives, state, atol, rtol)
+        return steps + 1, new, converged
+
+    def running(loop_state):
+        steps, _, done = loop_state
+        return (steps < problem.max_steps) & ~done
+
+    start = (jnp.asarray(0), (u_start, *derivatives(u_start)), jnp.asarray(False))
+    steps, (u, *_), done = jax.lax.while_loop(running, body, start)
+    _, transforms = residual_fn(problem)
+    u_dict = dict(zip(names, u, strict=True))
+    params, loss, rmse, rel = losses(problem, physical(transforms, u_dict, data), data)
+    result = optx.RESULTS.where(done, optx.RESULTS.successful, optx.RESULTS.max_steps_reached)
+    return {
+        "u": u_dict,
+        "params": params,
+        "loss": loss,
+        "rmse": rmse,
+        "relative_error": rel,
+        "steps": steps,
+        "result": result,
+        "bound_gradient": {},
+    }
