@@ -85,7 +85,7 @@ def _mach_bands(records, raster_options, out_dir) -> list:
     import json
     from pathlib import Path
 
-    from brdf.outputs import write_text_atomic
+    from brdf.outputs import prepare_output_dir, write_text_atomic
     from scenes.mach_bands import mach_bands, write_mach_figure
 
     paths = []
@@ -95,8 +95,7 @@ def _mach_bands(records, raster_options, out_dir) -> list:
             r["model"], r["params"], resolution=raster_options.resolution,
             supersample=raster_options.supersample,
         )  # fmt: skip
-        folder = Path(out_dir) / str(r.get("material", "material"))
-        folder.mkdir(parents=True, exist_ok=True)
+        folder = prepare_output_dir(Path(out_dir) / str(r.get("material", "material")))
         figure = folder / f"lowpoly.{r['model']}.mach-bands.png"
         write_mach_figure(figure, images, profiles, f"{r.get('material')} / {r['model']}")
         paths.append(figure)

@@ -8,6 +8,7 @@ its gradient or its Gauss-Newton matrix: Blinn-Phong 900k rows -> about 105.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -30,7 +31,29 @@ def _hash_groups(bits: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     return slot, owner, same, int(np.count_nonzero(owner[slot[same]] == np.flatnonzero(same)))
 
 
-def _group_ids(keys: np.ndarray, limit: int) -> tuple[np.ndarray, np.ndarray] | None:
+@dataclass(frozen=True, eq=False)
+class Groups:
+    """Rows in groups: the group of each row, one row of each group, and, where equal keys
+    came in runs of consecutive rows, the runs (first row of each run, its group)."""
+
+    group: np.ndarray
+    first: np.ndarray
+    run_starts: np.ndarray | None = None
+    run_group: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.first)
+
+    def totals(self, x: np.ndarray) -> np.ndarray:
+        """Sums over each group of the rows of `x` (..., N) -> (..., groups)."""
+        x = np.atleast_2d(x)
+        if self.run_starts is not None:
+            per_run = np.add.reduceat(x, self.run_starts, axis=-1)
+            return np.stack([np.bincount(self.run_group, r, len(self)) for r in per_run])
+        return np.stack([np.bincount(self.group, r, len(self)) for r in x])
+
+
+def _group_ids(keys: np.ndarray, limit: int) -> Groups | None:
     """Group index per row of float64 `keys` (N, k <= 3), rows equal up to a relative
     2**-40 (the keys' 40 leading mantissa bits) sharing a group, and one row of each group;
     None as soon as there are more than `limit` groups.
@@ -49,8 +72,10 @@ def _group_ids(keys: np.ndarray, limit: int) -> tuple[np.ndarray, np.ndarray] | 
             if grouped is None:
                 return None
             run_group, run_first = grouped
-            return np.repeat(run_group, np.diff(np.r_[starts, n])), starts[run_first]
-    return _hashed_group_ids(bits, limit)
+            group = np.repeat(run_group, np.diff(np.r_[starts, n]))
+            return Groups(group, starts[run_first], starts, run_group)
+    grouped = _hashed_group_ids(bits, limit)
+    return None if grouped is None else Groups(*grouped)
 
 
 def _hashed_group_ids(bits: np.ndarray, limit: int) -> tuple[np.ndarray, np.ndarray] | None:
@@ -86,27 +111,25 @@ def merge_rows(form: SeparableForm, features: Mapping, a, ya, energy: float) -> 
     Gauss-Newton matrix exactly. Returns None unless merging shrinks the data 4 times.
     """
     keys = np.stack([np.asarray(features[k], dtype=np.float64) for k in form.group_features], 1)
-    grouped = _group_ids(keys, limit=len(a) // 8)
-    if grouped is None:
+    groups = _group_ids(keys, limit=len(a) // 8)
+    if groups is None:
         return None
-    group, first = grouped
-    m = len(first)
-
-    def total(x):
-        return np.bincount(group, weights=x, minlength=m)
-
+    first = groups.first
+    m = len(groups)
     gram = np.empty((m, 2, 2))
     if form.log_scale is None:  # u2 = u1: every sum over u2 repeats one over u1
-        gram[:] = total(a * a)[:, None, None]
-        h = np.stack([total(a * t) for t in ya])[:, :, None].repeat(2, axis=2)  # (3, m, 2)
+        sums = groups.totals(np.vstack([a * a, a * ya]))
+        gram[:] = sums[0][:, None, None]
+        h = sums[1:][:, :, None].repeat(2, axis=2)  # (3, m, 2)
     else:
         log_scale = features[form.log_scale]
         finite = np.isfinite(log_scale)
         u2 = a * np.where(finite, np.exp(np.where(finite, log_scale, 0.0)), 0.0)
-        gram[:, 0, 0] = total(a * a)
-        gram[:, 0, 1] = gram[:, 1, 0] = total(a * u2)
-        gram[:, 1, 1] = total(u2 * u2)
-        h = np.stack([np.stack([total(a * t), total(u2 * t)], -1) for t in ya])  # (3, m, 2)
+        sums = groups.totals(np.vstack([a * a, a * u2, u2 * u2, a * ya, u2 * ya]))
+        gram[:, 0, 0] = sums[0]
+        gram[:, 0, 1] = gram[:, 1, 0] = sums[1]
+        gram[:, 1, 1] = sums[2]
+        h = np.stack([sums[3:6], sums[6:9]], axis=-1)  # (3, m, 2)
     lam, vec = np.linalg.eigh(gram)  # vec[:, :, i] is the eigenvector of lam[:, i]
     keep = lam > 1e-13 * np.maximum(lam.max(axis=1, keepdims=True), 1e-300)
     root = np.sqrt(np.where(keep, lam, 0.0))

@@ -34,9 +34,10 @@ def fitted_mask(
     wo = np.asarray(samples.wo, dtype=np.float64)
     values = np.asarray(samples.values, dtype=np.float64)
     weights = np.asarray(samples.weights, dtype=np.float64)
-    cos_cut = math.cos(math.radians(cutoff_deg))
-    mask = np.all(np.isfinite(values), axis=1) & (wi[:, 2] > 0) & (wo[:, 2] > 0)
-    mask &= (wi[:, 2] >= cos_cut) & (wo[:, 2] >= cos_cut)
+    # Both cosines > 0 and >= cos(cut-off), in one comparison of the smaller one.
+    lowest = max(math.cos(math.radians(cutoff_deg)), np.finfo(np.float64).tiny)
+    mask = np.minimum(wi[:, 2], wo[:, 2]) >= lowest
+    mask &= np.isfinite(values).all(axis=1)
     mask &= np.isfinite(weights) & (weights > 0)
     if extra_weights is not None:
         mask &= extra_weights > 0

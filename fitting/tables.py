@@ -17,6 +17,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 from brdf.errors import DataFormatError
+from brdf.inputs import check_name, read_json_file
 from brdf.outputs import atomic_output, prepare_output_dir
 
 TABLE_NAMES = ("params.json", "params.csv", "params.md")
@@ -148,16 +149,7 @@ def _check_number_list(value, where: str) -> None:
 def read_params(path: str | os.PathLike) -> list[dict]:
     """Records of a params.json file, validated; `DataFormatError` naming the problem."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise DataFormatError(f"{path}: cannot read ({exc.strerror})") from exc
-    except UnicodeDecodeError:
-        raise DataFormatError(f"{path}: not UTF-8 text") from None
-    try:
-        records = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise DataFormatError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    records = read_json_file(path)  # strict: no NaN, bounded depth and size, no special files
     if not isinstance(records, list):
         raise DataFormatError(f"{path}: expected a JSON list of fit records")
     for i, record in enumerate(records):
@@ -170,6 +162,8 @@ def read_params(path: str | os.PathLike) -> list[dict]:
             value = record[key]
             if isinstance(value, bool) or not isinstance(value, kind):
                 raise DataFormatError(f"{where}: {key!r} has the wrong type")
+        check_name(record["material"], where)
+        check_name(record["model"], where)
         if record["status"] not in STATUSES:
             raise DataFormatError(
                 f"{where}: status {record['status']!r} is not one of {', '.join(STATUSES)}"

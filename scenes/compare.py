@@ -92,10 +92,12 @@ def select_fits(
 
 @dataclass(frozen=True)
 class Comparison:
-    """Result of `compare`: one error record per (material, model, scene) and written paths."""
+    """Result of `compare`: one error record per (material, model, scene), the written paths
+    and the images, (scene, label) -> (H, W, 3) linear RGB (label "reference" or the fit's)."""
 
     errors: tuple[Mapping, ...]
     paths: tuple[Path, ...]
+    images: Mapping[tuple[str, str], np.ndarray] = field(default_factory=dict, repr=False)
 
 
 def _safe(name: str) -> str:
@@ -185,7 +187,7 @@ def compare(
                 errors.append(_error_record(ref, f, scene_name, e, seconds, settings))
     paths = _write_comparison(out, material_dir, ref, fits, scene_names, images, errors,
                               settings, exposure, force)  # fmt: skip
-    return Comparison(tuple(errors), tuple(paths))
+    return Comparison(tuple(errors), tuple(paths), images)
 
 
 def _is_terminal() -> bool:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from brdf.errors import OutputError
+from brdf.outputs import prepare_output_dir
 
 from .raster import RasterOptions, rasterize
 
@@ -85,17 +85,13 @@ def raster_records(
     get_scene(scene_name)
     for r in records:
         model_bsdf_dict(r["model"], r["params"])  # validates before anything is written
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"{out}: cannot create the output directory ({exc.strerror})") from exc
+    out = prepare_output_dir(out_dir)
     tag = options.shading + (".d3d9" if options.lighting == "d3d9" else "")
     results, paths = [], []
     for r in records:
         material, model = str(r.get("material", "material")), r["model"]
         folder = out / _safe(material)
-        folder.mkdir(exist_ok=True)
+        prepare_output_dir(folder)
         start = time.perf_counter()
         raster = rasterize(scene_name, model, r["params"], options)
         total = time.perf_counter() - start

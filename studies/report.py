@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import sys
 import time
@@ -39,6 +40,7 @@ from fitting.tables import params_rows
 from scenes import (
     RenderSettings,
     compare,
+    image_errors,
     load_table,
     parse_scene_list,
     table_reference,
@@ -54,9 +56,12 @@ from .report_model import (
     DEFAULT_SCENES,
     DEFAULT_STRIDE,
     LOBE_SCALES,
+    REALTIME_SUPERSAMPLE,
+    RENDER_STAGES,
     STAGES,
     MaterialReport,
     Report,
+    best_model,
     metric_losses,
     package_versions,
 )
@@ -149,6 +154,7 @@ def _report_material(spec: str, plan: ReportPlan, out: Path, bar) -> MaterialRep
     losses: dict[str, dict[str, float]] = {}
     data: dict[str, object] = {}
     render_errors: list[Mapping] = []
+    realtime: dict[str, object] = {}
 
     def run_stage(stage: str, work) -> bool:
         bar.set_postfix_str(f"{name}: {stage}")
@@ -199,20 +205,50 @@ def _report_material(spec: str, plan: ReportPlan, out: Path, bar) -> MaterialRep
             models=[f.model for f in fits], settings=plan.settings, out_dir=out / "renders",
             progress=False,
         )  # fmt: skip
+        data["comparison"] = comparison
         render_errors.extend(comparison.errors)
         for path in comparison.paths:
             if path.name.endswith(".compare.png"):
                 scene = path.name.removesuffix(".compare.png")
                 figures[f"render:{scene}"] = path.relative_to(out).as_posix()
 
+    def real_time() -> None:
+        realtime.update(_real_time(name, fits, plan, data["comparison"], out, figures))
+
     if run_stage("synthesis", synthesis) and run_stage("fit", fitting):
         run_stage("plots", plotting)
-        if plan.scenes:
-            run_stage("render", rendering)
+        if plan.scenes and run_stage("render", rendering):
+            run_stage("realtime", real_time)
     return MaterialReport(
         name, family, description, tuple(fits), losses, tuple(render_errors), figures, stage_s,
-        tuple(errors),
+        tuple(errors), realtime,
     )  # fmt: skip
+
+
+def _real_time(name: str, fits, plan: ReportPlan, comparison, out: Path, figures: dict) -> dict:
+    """The best model drawn through OpenGL in the first scene beside its Mitsuba render: the
+    figure (raster | Mitsuba | error) and its errors."""
+    from scenes.raster import RasterOptions, rasterize
+    from scenes.raster_outputs import comparison_figure
+
+    model = best_model(fits)
+    scene = plan.scenes[0]
+    fit = next(f for f in fits if f.model == model)
+    options = RasterOptions(plan.settings.resolution, supersample=REALTIME_SUPERSAMPLE)
+    raster = rasterize(scene, model, dict(fit.params), options)
+    errors = image_errors(comparison.images[scene, model], raster.image)
+    path = out / "renders" / safe_name(name) / f"{scene}.{safe_name(model)}.realtime.png"
+    figure = comparison_figure(raster.image, comparison.images[scene, model],
+                               {**errors, "psnr": _finite_or_none(errors["psnr"])},
+                               f"{name} - {model} in {scene}: OpenGL | Mitsuba")  # fmt: skip
+    save_figure(figure, path)
+    figures[f"realtime:{scene}"] = path.relative_to(out).as_posix()
+    return {"model": model, "scene": scene, "psnr": errors["psnr"],
+            "relative_l2": errors["relative_l2"], "raster_s": raster.setup_s + raster.draw_s}  # fmt: skip
+
+
+def _finite_or_none(x: float) -> float | None:
+    return x if math.isfinite(x) else None
 
 
 def build_report(
@@ -251,7 +287,7 @@ def build_report(
         stride, bin_position, lobe_scale, slice_scale,
     )  # fmt: skip
     out = prepare_output_dir(out_dir)
-    steps = len(STAGES) if plan.scenes else len(STAGES) - 1
+    steps = len(STAGES) if plan.scenes else len(STAGES) - len(RENDER_STAGES)
     reports: list[MaterialReport] = []
     show = progress and sys.stderr.isatty()
     with tqdm(total=len(specs) * steps + 1, desc="report", unit="stage", disable=not show,

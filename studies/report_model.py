@@ -33,7 +33,11 @@ DEFAULT_SPP = 64
 DEFAULT_RESOLUTION = (192, 192)
 DEFAULT_REPORT_SETTINGS = RenderSettings(DEFAULT_SPP, DEFAULT_RESOLUTION, 0)
 LOBE_SCALES = ("linear", "log", "both")
-STAGES = ("synthesis", "fit", "plots", "render")
+STAGES = ("synthesis", "fit", "plots", "render", "realtime")
+RENDER_STAGES = ("render", "realtime")
+REALTIME_SUPERSAMPLE = 2
+"""The real-time image is drawn at 2 x 2 samples per pixel (box filtered, like Mitsuba's box
+pixel filter)."""
 TIE_RTOL = 0.01
 """A cheaper model within this relative distance of the lowest loss is marked best instead."""
 VERSIONED_PACKAGES = ("brdf-fit", "mitsuba", "drjit", "jax", "jaxlib", "optimistix", "numpy")
@@ -47,9 +51,11 @@ class MaterialReport:
 
     `fits` are the engine's results; `metric_losses` maps model -> metric -> loss of that fit
     on the fitted samples; `render_errors` are `scenes.render.compare` records; `figures`
-    maps a figure kind ("lobes", "slices", "render:<scene>") to its path relative to the
-    report directory; `stage_s` the wall time of each stage (s); `errors` the stages that
-    raised, as "stage: Type: message".
+    maps a figure kind ("lobes", "slices", "render:<scene>", "realtime:<scene>") to its path
+    relative to the report directory; `realtime` the best model's OpenGL image against its
+    Mitsuba render in the first scene (model, scene, psnr, relative_l2, raster_s);
+    `stage_s` the wall time of each stage (s); `errors` the stages that raised, as
+    "stage: Type: message".
     """
 
     material: str
@@ -61,6 +67,7 @@ class MaterialReport:
     figures: Mapping[str, str] = field(default_factory=dict)
     stage_s: Mapping[str, float] = field(default_factory=dict)
     errors: tuple[str, ...] = ()
+    realtime: Mapping[str, object] = field(default_factory=dict)
 
     @property
     def best_model(self) -> str | None:

@@ -201,6 +201,16 @@ def document(
             if key in m.figures:
                 blocks.append(Heading(3, f"{m.material} in {scene}"))
                 blocks.append(Image(m.figures[key], f"{m.material} rendered in {scene}"))
+            if f"realtime:{scene}" in m.figures:
+                rt = m.realtime
+                blocks.append(Heading(3, f"{m.material}: real time (OpenGL) against path traced"))
+                blocks.append(Paragraph(
+                    f"The best model ({rt['model']}) drawn by the exported GLSL program through "
+                    f"OpenGL (Mesa llvmpipe, per-pixel shading) beside its Mitsuba render in "
+                    f"{scene}: PSNR {_fmt(rt['psnr'], '.1f')} dB, relative L2 "
+                    f"{_fmt(rt['relative_l2'], '.4f')}, drawn in {_fmt(rt['raster_s'], '.2f')} s."
+                ))  # fmt: skip
+                blocks.append(Image(m.figures[f"realtime:{scene}"], f"{m.material} real time"))
     blocks.append(Heading(2, "Stage times"))
     rows = []
     for m in materials:

@@ -59,7 +59,7 @@ def test_params_markdown_has_one_row_per_fit():
 @pytest.mark.parametrize(
     "text,problem",
     [
-        ("not json", "not valid JSON"),
+        ("not json", "malformed JSON"),
         ('{"a": 1}', "JSON list"),
         ("[1]", "expected an object"),
         ('[{"material": "x"}]', "missing key"),
@@ -83,5 +83,5 @@ def test_read_params_rejects_bad_values(tmp_path):
         path.write_text(json.dumps([{**record, key: value}]))
         with pytest.raises(DataFormatError, match=problem):
             read_params(path)
-    with pytest.raises(DataFormatError, match="cannot read"):
+    with pytest.raises(DataFormatError, match="no such file"):
         read_params(tmp_path / "missing.json")
