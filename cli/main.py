@@ -22,6 +22,7 @@ COMMANDS = (
     "scenes",
     "synth",
     "fit",
+    "fit-images",
     "render",
     "export",
     "raster",
@@ -59,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {version('brdf-fit')}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
-        importlib.import_module(f"cli.cmd_{name}").register(subparsers)
+        importlib.import_module(f"cli.cmd_{name.replace('-', '_')}").register(subparsers)
     return parser
 
 

@@ -34,6 +34,10 @@ _EXPORTS = {
     "run_tradeoff": "tradeoff",
     "write_tradeoff": "tradeoff_outputs",
     "pareto_front": "tradeoff",
+    "fit_images": "image_fit",
+    "calibrate_exposure": "image_fit",
+    "ImageFit": "image_fit",
+    "ImageFitSettings": "image_fit",
     "BenchRecord": "bench",
     "run_bench": "bench",
 }
