@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 from . import options
@@ -11,6 +12,7 @@ from . import options
 DEFAULT_BENCH_MODELS = ("blinn-phong", "torrance-sparrow", "phong")
 DEFAULT_NOISE = 0.01
 QUICK_STRIDE = 8
+QUICK_CATALOG = ("gold", "white-diffuse")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -37,6 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help=f"one of {', '.join(options.SOLVER_NAMES)}")  # fmt: skip
     parser.add_argument("--precision", default="float64", help="float64 or float32")
     parser.add_argument("--no-baseline", action="store_true", help="skip scipy (ours only)")
+    parser.add_argument("--no-catalog", action="store_true",
+                        help="skip the catalog run (fit --catalog with phong, blinn-phong, "
+                        "torrance-sparrow; --quick: two materials at stride 8)")  # fmt: skip
     parser.add_argument("--json", metavar="FILE", help="write the records as JSON")
     parser.add_argument("--cache-dir", metavar="DIR",
                         help="persistent compilation cache (default ~/.cache/brdf-fit/jax)")  # fmt: skip
@@ -48,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     from brdf.outputs import write_text_atomic
     from fitting import FitOptions, enable_compilation_cache
     from studies.bench import bench_markdown, run_bench
+    from studies.bench_catalog import catalog_markdown, run_catalog_bench
 
     models = parse_model_list(args.models)
     stride = args.stride if args.stride is not None else (QUICK_STRIDE if args.quick else 1)
@@ -63,11 +69,20 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed, baseline=not args.no_baseline, progress=progress,
         options=FitOptions(solver=args.solver, precision=args.precision),
     )  # fmt: skip
+    catalog = None
+    if not args.no_catalog:
+        materials = QUICK_CATALOG if args.quick else None
+        catalog = run_catalog_bench(materials, stride=QUICK_STRIDE if args.quick else 1)
     if args.json:
-        text = json.dumps([r.to_record() for r in records], sort_keys=True, indent=2)
-        write_text_atomic(args.json, text + "\n")
+        out = {"models": [r.to_record() for r in records],
+               "catalog": None if catalog is None else catalog.to_record()}  # fmt: skip
+        write_text_atomic(args.json, json.dumps(out, sort_keys=True, indent=2) + "\n")
     n = records[0].n_samples if records else 0
+    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"brdf-fit bench: {n} fitted samples (stride {stride}), steady-state median of "
-          f"{repeats}; ratio = baseline / ours; peak mem = peak RSS growth during the call")  # fmt: skip
+          f"{repeats}; ratio = baseline / ours; peak mem = peak RSS growth during the call; "
+          f"machine load (1, 5, 15 min) {load}; {os.cpu_count()} cores")  # fmt: skip
     print(bench_markdown(records), end="")
+    if catalog is not None:
+        print(catalog_markdown(catalog), end="")
     return 0

@@ -165,7 +165,8 @@ def fit(
     metadata = dict(samples.metadata or {})
     material = material or str(metadata.get("material", "unnamed"))
     rows = fit_rows(samples, weights, options.grazing_cutoff_deg, material)
-    return _fit_rows(model, rows, options, material, metadata, t_start)
+    rows_s = time.perf_counter() - t_start
+    return _fit_rows(model, rows, options, material, metadata, t_start, rows_s)
 
 
 def _fit_rows(
@@ -175,8 +176,10 @@ def _fit_rows(
     material: str,
     metadata: Mapping,
     t_start: float,
+    rows_s: float = 0.0,
 ) -> FitResult:
-    """The fit of `model` to the fitted rows (see `fit`); `t_start` starts its clock."""
+    """The fit of `model` to the fitted rows (see `fit`); `t_start` starts its clock,
+    `rows_s` is what selecting the rows took (0 when shared by several fits)."""
     stages = _stages(model, options)
     dtype = np.float64 if options.x64 else np.float32
     runner = _Runner(options.x64)
@@ -184,11 +187,13 @@ def _fit_rows(
     def arrays_for(subset: FitRows) -> list[dict]:
         return [solver_arrays(p, subset, dtype, compress=options.compress) for p in stages]
 
+    t_arrays = time.perf_counter()
     arrays = arrays_for(rows)
     thinning = 1
     if solver_rows(arrays[0]) > SEARCH_ROWS:
         thinning = math.ceil(len(rows) / SEARCH_ROWS)
     search_arrays = arrays if thinning == 1 else arrays_for(rows.every(thinning))
+    prepare_s = rows_s + time.perf_counter() - t_arrays
     runs = [
         _run_start(s, stages, search_arrays, dtype, runner)
         for s in _starts(model, rows, stages[0], options)
@@ -221,7 +226,10 @@ def _fit_rows(
         restarts=len(runs),
         restarts_agreed=agreed,
         standard_errors=errors,
-        extra=_record_extras(options, metadata, rows, stages, arrays, thinning),
+        extra={
+            **_record_extras(options, metadata, rows, stages, arrays, thinning),
+            "prepare_s": prepare_s,
+        },
     )
 
 

@@ -24,7 +24,8 @@ class FitResult:
     `loss` is the metric's value at the optimum (see `fitting.metrics`); `rmse` and
     `relative_error` measure f_r cos(theta_i) over the fitted samples. `time_s` is the
     wall time of the fit without compilation, `compile_s` the compile time this call paid
-    (0 when the solver was already compiled). `status` is "converged", "max_steps" or
+    (0 when the solver was already compiled); ``extra["prepare_s"]`` is the part of `time_s`
+    spent preparing the data (selecting the rows, the solver's arrays, merging). `status` is "converged", "max_steps" or
     "failed", with the reason in `message`. `restarts` is the number of starts run (the
     data-driven one plus the seeded ones), `restarts_agreed` how many reached the best loss
     within a relative 1e-4.

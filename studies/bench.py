@@ -4,12 +4,13 @@
 (our own model evaluated at every cell's direction pair, with seeded multiplicative noise,
 written and read back through the MERL format), then for each model times
 
-- ours: `fitting.fit` with its defaults (variable projection, Levenberg-Marquardt, the
-  data-driven start plus its seeded restarts). The first call compiles; `compile_s` is
-  what it paid and `first_call_s` its whole wall time. The steady-state time is the median
-  of `repeats` further calls (``FitResult.time_s``: masking, start, geometric terms and the
-  solve, compilation excluded);
-- the baseline: `fitting._baseline.scipy_fit` (trf, finite-difference Jacobian, numpy
+- ours: `fitting.fit` with its defaults (variable projection, the "auto" solver: exact
+  Newton on the projected loss, the data-driven start plus its seeded restarts). The first
+  call compiles; `compile_s` is what it paid and `first_call_s` its whole wall time. The
+  steady-state time is the median of `repeats` further calls (``FitResult.time_s``:
+  masking, start, geometric terms and the solve, compilation excluded), and `prepare_s` the
+  median of its data preparation (selecting the rows, the solver's arrays, merging);
+- the baseline: `studies.baseline.scipy_fit` (trf, finite-difference Jacobian, numpy
   residual identical to the "ngan" metric's, same samples, weights, transforms and start).
   Its time includes its own masking, start and geometric terms, like ours.
 
@@ -61,6 +62,7 @@ class BenchRecord:
     n_samples: int
     stride: int
     time_s: float
+    prepare_s: float
     baseline_time_s: float
     ratio: float
     loss: float
@@ -186,10 +188,11 @@ def bench_model(
     t0 = time.perf_counter()
     first = fit(model, samples, options)
     first_call_s = time.perf_counter() - t0
-    times, peaks, result = [], [], first
+    times, prepares, peaks, result = [], [], [], first
     for _ in range(max(1, int(repeats))):
         result, peak = measure_peak(lambda: fit(model, samples, options))
         times.append(result.time_s)
+        prepares.append(result.extra["prepare_s"])
         peaks.append(peak)
     time_s = statistics.median(times)
     if baseline:
@@ -205,6 +208,7 @@ def bench_model(
         n_samples=int(result.extra["n_samples"]),
         stride=int(stride),
         time_s=float(time_s),
+        prepare_s=float(statistics.median(prepares)),
         baseline_time_s=float(base_time),
         ratio=float(base_time / time_s) if time_s > 0 else math.nan,
         loss=float(result.loss),
@@ -274,6 +278,8 @@ def run_bench(
 BENCH_COLUMNS = (
     ("model", "model"),
     ("our time (s)", "time_s"),
+    ("of which data prep (s)", "prepare_s"),
+    ("first call (s)", "first_call_s"),
     ("baseline time (s)", "baseline_time_s"),
     ("ratio", "ratio"),
     ("our loss", "loss"),

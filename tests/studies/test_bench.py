@@ -86,20 +86,31 @@ def test_cli_bench_quick_prints_table_and_writes_json(tmp_path, capsys):
                  "--cache-dir", str(tmp_path / "jax")])  # fmt: skip
     assert code == 0
     printed = capsys.readouterr().out
-    records = json.loads(out.read_text())
+    written = json.loads(out.read_text())
+    records = written["models"]
     assert [r["model"] for r in records] == ["blinn-phong"]
     r = records[0]
     assert r["time_s"] > 0 and r["baseline_time_s"] > 0
+    assert 0 < r["prepare_s"] <= r["time_s"]
     assert r["ratio"] == pytest.approx(r["baseline_time_s"] / r["time_s"])
     assert np.isfinite(r["loss"]) and np.isfinite(r["baseline_loss"])
     assert r["compile_s"] >= 0 and r["first_call_s"] >= r["compile_s"]
-    assert "| model | our time (s) | baseline time (s) | ratio |" in printed
+    header = (
+        "| model | our time (s) | of which data prep (s) | first call (s) | baseline time (s) |"
+    )
+    assert header in printed
     row = next(line for line in printed.splitlines() if line.startswith("| blinn-phong |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert float(cells[1]) == pytest.approx(r["time_s"], abs=1e-3)
-    assert float(cells[2]) == pytest.approx(r["baseline_time_s"], abs=1e-3)
-    assert cells[3].endswith("x")
-    assert out.read_text() == json.dumps(records, sort_keys=True, indent=2) + "\n"
+    assert float(cells[2]) == pytest.approx(r["prepare_s"], abs=1e-3)
+    assert float(cells[4]) == pytest.approx(r["baseline_time_s"], abs=1e-3)
+    assert cells[5].endswith("x")
+    assert "machine load" in printed
+    catalog = written["catalog"]
+    assert catalog["materials"] == 2 and catalog["fits"] == 6 and catalog["converged"] == 6
+    assert catalog["wall_s"] >= catalog["synthesis_s"] > 0
+    assert "| catalog fit |" in printed
+    assert out.read_text() == json.dumps(written, sort_keys=True, indent=2) + "\n"
 
 
 def test_bench_markdown_has_one_row_per_record(coarse_samples):
