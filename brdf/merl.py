@@ -1,4 +1,4 @@
-"""The MERL BRDF table: reader, writer, grid directions, cell weights and nearest-bin lookup.
+"""The MERL BRDF table: reader, writer and nearest-bin lookup.
 
 Format, exactly as MERL's reference reader `BRDFRead.cpp`: a header of three little-endian
 int32 dimensions ``90 90 180`` (theta_half, theta_diff, phi_diff), then 3 x 1,458,000
@@ -7,19 +7,7 @@ little-endian float64: all red, then all green, then all blue (34,992,012 bytes)
 on read by 1/1500 (red), 1.15/1500 (green), 1.66/1500 (blue). Negative stored values mark
 cells that were not measured: they are NaN in memory and written back as -1 (stored units).
 
-Index math (the reference's): theta_half -> ``floor(sqrt(theta_h / (pi/2) * 90 * 90))``,
-theta_diff -> ``floor(theta_d / (pi/2) * 90)``, phi_diff -> (+pi if negative, reciprocity)
-``floor(phi_d / pi * 180)``, each clamped to its range; nearest bin, no interpolation.
-Half/difference angles (Rusinkiewicz 1998) are computed as in the reference, except that
-polar angles use ``atan2(|xy|, z)`` instead of ``acos(z)`` (same value, no precision loss
-near 0).
-
-Bin position: the direction pair a cell stands for. ``"centre"`` (default) puts it at the
-middle of the cell in index space: theta_h = ((i + 0.5) / 90)^2 pi/2 (theta_half's bins are
-not uniform), theta_d = (j + 0.5) / 90 * pi/2, phi_d = (k + 0.5) / 180 * pi. ``"edge"`` puts it
-at the lower edge, nudged inwards by `EDGE_OFFSET` of a bin (in index units) so that
-floating-point rounding cannot move it into the neighbouring bin (at theta_d = 0 all phi_d
-edges would be the same direction pair). phi_half is 0 for grid directions.
+The grid (index math, bin positions, directions, cell measures) is in `brdf.merl_grid`.
 
 Metadata is kept in a JSON sidecar ``FILE.binary.json`` (keys sorted); a file without one
 (e.g. a real MERL file) reads with ``bin_position`` ``"centre"`` assumed.
@@ -27,8 +15,6 @@ Metadata is kept in a JSON sidecar ``FILE.binary.json`` (keys sorted); a file wi
 
 from __future__ import annotations
 
-import functools
-import math
 import os
 import warnings
 from collections.abc import Mapping
@@ -47,13 +33,23 @@ from .inputs import (
     parse_json_text,
     read_input_bytes,
 )
+from .merl_grid import (  # noqa: F401  (re-exported: the grid belongs to the format)
+    BIN_POSITIONS,
+    EDGE_OFFSET,
+    MERL_SHAPE,
+    N_CELLS,
+    PHI_FOLD,
+    cell_weights,
+    check_bin_position,
+    directions_from_half_diff,
+    grid_angles,
+    grid_directions,
+    half_diff_angles,
+    merl_indices,
+)
 from .outputs import check_output_file, replace_together
 from .samples import MAX_REFLECTANCE, Samples, metadata_json
 
-MERL_SHAPE = (90, 90, 180)
-"""Cells along theta_half, theta_diff, phi_diff."""
-BIN_POSITIONS = ("centre", "edge")
-N_CELLS = MERL_SHAPE[0] * MERL_SHAPE[1] * MERL_SHAPE[2]
 MERL_SCALES = (1.0 / 1500.0, 1.15 / 1500.0, 1.66 / 1500.0)
 """Stored value times scale = f_r (1/sr), per channel R, G, B."""
 HEADER_BYTES = 12
@@ -61,10 +57,6 @@ MERL_FILE_BYTES = HEADER_BYTES + 3 * N_CELLS * 8
 MAX_SIDECAR_BYTES = 1024 * 1024
 MISSING_STORED = -1.0
 """Stored value written for a missing (NaN) cell."""
-EDGE_OFFSET = 1e-4
-"""Inward nudge of "edge" directions, as a fraction of a bin (index units)."""
-PHI_FOLD = 2.0
-"""phi_diff covers [0, pi): each cell also stands for phi_diff + pi (reciprocity)."""
 
 _HEADER = np.array(MERL_SHAPE, dtype="<i4")
 
@@ -109,7 +101,7 @@ class MERLTable:
         """
         recorded = self.metadata.get("bin_position")
         position = self.bin_position if bin_position is None else bin_position
-        _check_bin_position(position)
+        check_bin_position(position)
         if recorded is not None and position != recorded:
             source = self.metadata.get("source") or self.metadata.get("material", "table")
             warnings.warn(
@@ -136,13 +128,6 @@ class MERLTable:
             self.values[step, step, step].reshape(-1, 3),
             weights.reshape(-1),
             metadata,
-        )
-
-
-def _check_bin_position(bin_position: object) -> None:
-    if bin_position not in BIN_POSITIONS:
-        raise InvalidParameterError(
-            f"bin position: {bin_position!r}, expected one of {', '.join(BIN_POSITIONS)}"
         )
 
 
@@ -329,102 +314,6 @@ def write_merl(table: MERLTable, path: str | os.PathLike, *, force: bool = False
     replace_together([(path, write_table), (side, write_side)])
 
 
-def _index_coordinates(bin_position: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    offset = 0.5 if bin_position == "centre" else EDGE_OFFSET
-    return tuple(np.arange(n) + offset for n in MERL_SHAPE)
-
-
-def grid_angles(bin_position: str = "centre") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """theta_half (90,), theta_diff (90,), phi_diff (180,) in radians of each cell's pair."""
-    _check_bin_position(bin_position)
-    u_h, u_d, u_p = _index_coordinates(bin_position)
-    theta_h = (u_h / MERL_SHAPE[0]) ** 2 * (math.pi / 2)
-    theta_d = u_d / MERL_SHAPE[1] * (math.pi / 2)
-    phi_d = u_p / MERL_SHAPE[2] * math.pi
-    return theta_h, theta_d, phi_d
-
-
-def _rotate_y(v: np.ndarray, cos_a: np.ndarray, sin_a: np.ndarray) -> np.ndarray:
-    """Rotate (..., 3) vectors by angle a about +y."""
-    x, y, z = v[..., 0], v[..., 1], v[..., 2]
-    return np.stack([x * cos_a + z * sin_a, y, z * cos_a - x * sin_a], axis=-1)
-
-
-def directions_from_half_diff(
-    theta_h: np.ndarray, theta_d: np.ndarray, phi_d: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """wi, wo (..., 3) of half/difference angles (broadcast together), with phi_half = 0.
-
-    The difference vector d (and its mirror about the half vector) rotated by theta_h about
-    +y: the inverse of `half_diff_angles`.
-    """
-    theta_h, theta_d, phi_d = np.broadcast_arrays(
-        *(np.asarray(a, dtype=np.float64) for a in (theta_h, theta_d, phi_d))
-    )
-    sin_td = np.sin(theta_d)
-    dx = sin_td * np.cos(phi_d)
-    dy = sin_td * np.sin(phi_d)
-    dz = np.cos(theta_d)
-    cos_h, sin_h = np.cos(theta_h), np.sin(theta_h)
-    wi = _rotate_y(np.stack([dx, dy, dz], axis=-1), cos_h, sin_h)
-    wo = _rotate_y(np.stack([-dx, -dy, dz], axis=-1), cos_h, sin_h)
-    return wi, wo
-
-
-def grid_directions(bin_position: str = "centre") -> tuple[np.ndarray, np.ndarray]:
-    """wi, wo (90, 90, 180, 3) of every cell's direction pair (phi_half = 0); read-only
-    arrays, computed once per bin position."""
-    _check_bin_position(bin_position)
-    return _grid_directions(bin_position)
-
-
-@functools.lru_cache(maxsize=len(BIN_POSITIONS))
-def _grid_directions(bin_position: str) -> tuple[np.ndarray, np.ndarray]:
-    theta_h, theta_d, phi_d = grid_angles(bin_position)
-    wi, wo = directions_from_half_diff(
-        theta_h[:, None, None], theta_d[None, :, None], phi_d[None, None, :]
-    )
-    for a in (wi, wo):
-        a.setflags(write=False)
-    return wi, wo
-
-
-def half_diff_angles(
-    wi: np.ndarray, wo: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """theta_half, phi_half, theta_diff, phi_diff (radians) of direction pairs (..., 3)."""
-    wi = np.asarray(wi, dtype=np.float64)
-    wo = np.asarray(wo, dtype=np.float64)
-    h = wi + wo
-    h = h / np.linalg.norm(h, axis=-1, keepdims=True)
-    theta_h = np.arctan2(np.hypot(h[..., 0], h[..., 1]), h[..., 2])
-    phi_h = np.arctan2(h[..., 1], h[..., 0])
-    # diff = rotate(rotate(wi, z, -phi_h), y, -theta_h), as in the reference
-    c, s = np.cos(phi_h), np.sin(phi_h)
-    x, y, z = wi[..., 0], wi[..., 1], wi[..., 2]
-    tmp = np.stack([x * c + y * s, y * c - x * s, z], axis=-1)
-    diff = _rotate_y(tmp, np.cos(theta_h), -np.sin(theta_h))
-    theta_d = np.arctan2(np.hypot(diff[..., 0], diff[..., 1]), diff[..., 2])
-    phi_d = np.arctan2(diff[..., 1], diff[..., 0])
-    return theta_h, phi_h, theta_d, phi_d
-
-
-def merl_indices(wi: np.ndarray, wo: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Nearest-bin cell indices (i_th, i_td, i_pd) of direction pairs (..., 3), int64."""
-    theta_h, _, theta_d, phi_d = half_diff_angles(wi, wo)
-    n_h, n_d, n_p = MERL_SHAPE
-    with np.errstate(invalid="ignore"):
-        th_index = np.sqrt(theta_h / (math.pi / 2.0) * n_h * n_h)
-        th_index = np.where(theta_h <= 0.0, 0.0, th_index)
-        td_index = theta_d / (math.pi * 0.5) * n_d
-        phi_d = np.where(phi_d < 0.0, phi_d + math.pi, phi_d)
-        pd_index = phi_d / math.pi * (2 * n_p) / 2
-    i_th = np.clip(np.trunc(np.nan_to_num(th_index)), 0, n_h - 1).astype(np.int64)
-    i_td = np.clip(np.trunc(np.nan_to_num(td_index)), 0, n_d - 1).astype(np.int64)
-    i_pd = np.clip(np.trunc(np.nan_to_num(pd_index)), 0, n_p - 1).astype(np.int64)
-    return i_th, i_td, i_pd
-
-
 def lookup(table: MERLTable, wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
     """Nearest-bin f_r (..., 3) at direction pairs (..., 3).
 
@@ -436,22 +325,3 @@ def lookup(table: MERLTable, wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
     values = table.values[i_th, i_td, i_pd]
     above = (wi[..., 2] > 0) & (wo[..., 2] > 0)
     return np.where(above[..., None], values, 0.0)
-
-
-def cell_weights() -> np.ndarray:
-    """(90, 90, 180) measure of each cell in direction-pair space (sr^2).
-
-    dwi dwo = 4 cos(theta_d) dw_h dw_d (Rusinkiewicz change of variables), integrated
-    exactly over the cell: 2 pi (phi_half) * PHI_FOLD (phi_diff and phi_diff + pi) * 4
-    * [cos a_h - cos b_h] * [(sin^2 b_d - sin^2 a_d) / 2] * (pi / 180), with the true,
-    non-uniform theta_half bin edges a_h = (i / 90)^2 pi/2. The cells whose pairs lie above
-    the horizon on both sides sum to about (2 pi)^2, the measure of hemisphere x hemisphere.
-    """
-    n_h, n_d, n_p = MERL_SHAPE
-    edges_h = (np.arange(n_h + 1) / n_h) ** 2 * (math.pi / 2)
-    edges_d = np.arange(n_d + 1) / n_d * (math.pi / 2)
-    band_h = -np.diff(np.cos(edges_h))
-    band_d = np.diff(np.sin(edges_d) ** 2) / 2.0
-    d_phi = math.pi / n_p
-    w = 2.0 * math.pi * PHI_FOLD * 4.0 * band_h[:, None, None] * band_d[None, :, None] * d_phi
-    return np.broadcast_to(w, MERL_SHAPE).copy()
