@@ -3,6 +3,7 @@ fit under every metric, the best model, package versions."""
 
 from __future__ import annotations
 
+import functools
 import math
 import platform
 from collections.abc import Mapping, Sequence
@@ -92,17 +93,38 @@ class Report:
 def evaluate_model(
     model, params: Mapping[str, object], wi: np.ndarray, wo: np.ndarray
 ) -> np.ndarray:
-    """f_r (..., 3) of `model` at `params` in float64, as numpy."""
+    """f_r (..., 3) of `model` at `params` in float64, as numpy (one compiled call)."""
     import jax
     import jax.numpy as jnp
 
     model = get_model(model)
     with jax.enable_x64(True):
         p = {k: jnp.asarray(np.asarray(v, dtype=np.float64)) for k, v in params.items()}
-        value = model.eval(
+        value = _jitted_eval(model)(
             p, jnp.asarray(wi, dtype=jnp.float64), jnp.asarray(wo, dtype=jnp.float64)
         )
         return np.asarray(value, dtype=np.float64)
+
+
+@functools.cache
+def _jitted_eval(model):
+    import jax
+
+    return jax.jit(model.eval)
+
+
+@functools.cache
+def _jitted_losses(metrics: tuple[str, ...]):
+    """measured, fitted (3, N), cos_i, root_w (N,) -> the loss under each metric."""
+    import jax
+    import jax.numpy as jnp
+
+    def losses(measured, fitted, cos_i, root_w):
+        return jnp.stack([
+            jnp.sum(metric_residual(m, measured, fitted, cos_i, root_w) ** 2) for m in metrics
+        ])  # fmt: skip
+
+    return jax.jit(losses)
 
 
 def metric_losses(
@@ -119,26 +141,19 @@ def metric_losses(
     weights sqrt(w) / sqrt(3 sum w): the value `fit` minimises and reports for its metric.
     """
     import jax
-    import jax.numpy as jnp
 
+    metrics = tuple(check_metric(m) for m in metrics)
     mask = fitted_mask(samples, cutoff_deg=grazing_cutoff_deg)
     wi, wo = np.asarray(samples.wi)[mask], np.asarray(samples.wo)[mask]
     measured = np.asarray(samples.values)[mask]
     weight = np.asarray(samples.weights)[mask]
     fitted = evaluate_model(model, params, wi, wo)
     root_w = np.sqrt(weight) / math.sqrt(3.0 * weight.sum()) if weight.size else weight
-    losses = {}
     with jax.enable_x64(True):
-        for metric in metrics:
-            r = metric_residual(
-                check_metric(metric),
-                jnp.asarray(measured.T),  # channel-major (3, N)
-                jnp.asarray(fitted.T),
-                jnp.asarray(wi[:, 2]),
-                jnp.asarray(root_w),
-            )
-            losses[metric] = float(jnp.sum(r * r))
-    return losses
+        values = _jitted_losses(metrics)(
+            np.ascontiguousarray(measured.T), np.ascontiguousarray(fitted.T), wi[:, 2], root_w
+        )
+    return {m: float(v) for m, v in zip(metrics, np.asarray(values), strict=True)}
 
 
 def best_model(fits: Sequence) -> str | None:
