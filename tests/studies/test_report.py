@@ -83,7 +83,7 @@ def test_report_deterministic_for_a_seed(small_report, tmp_path):
     for name in ("params.json", "metric_losses.json", f"figures/{MATERIAL}.slices.png"):
         first, second = (small_report / name).read_bytes(), (again / name).read_bytes()
         if name == "params.json":  # wall times differ between runs; everything else must not
-            strip = {"time_s", "compile_s"}
+            strip = {"time_s", "compile_s", "prepare_s"}
             first, second = (
                 [{k: v for k, v in r.items() if k not in strip} for r in json.loads(x)]
                 for x in (first, second)
