@@ -51,6 +51,10 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidParameterError("no DATA given (name files or materials, or use --catalog)")
     if args.select and not args.scene:
         raise InvalidParameterError("--select needs --scene")
+    from scenes.sources import check_data_spec
+
+    for spec in specs:  # every name and file checked before the first fit
+        check_data_spec(spec)
     models = parse_model_list(args.models or ",".join(MODELS))
     check_output_dir(args.out_dir)
     if args.scene:

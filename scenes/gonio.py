@@ -97,7 +97,7 @@ def resolve_bsdf(bsdf: object) -> tuple[str, dict | None, object]:
     mi = load_mitsuba()
     if isinstance(bsdf, mi.BSDF):
         return "custom", None, bsdf
-    name, spec = _bsdf_spec(bsdf)
+    name, spec = bsdf_spec(bsdf)
     check_bsdf_dict(spec)
     if name == "custom":
         name = f"custom-{spec['type']}"
@@ -113,7 +113,7 @@ def resolve_bsdf(bsdf: object) -> tuple[str, dict | None, object]:
     return name, spec, loaded
 
 
-def _bsdf_spec(bsdf: object) -> tuple[str, object]:
+def bsdf_spec(bsdf: object) -> tuple[str, object]:
     """(name, parsed spec) of a catalog name, JSON text, a .json path or a mapping."""
     if isinstance(bsdf, Mapping):
         try:

@@ -13,10 +13,11 @@ from pathlib import Path
 import numpy as np
 
 from brdf.errors import InvalidParameterError
+from brdf.inputs import check_input_file
 from brdf.merl import MERLTable, read_merl
 from brdf.samples import Samples, read_samples
 
-from .gonio import measure_merl, measure_samples
+from .gonio import bsdf_spec, check_bsdf_dict, measure_merl, measure_samples
 
 DATA_SUFFIXES = (".binary", ".npz")
 
@@ -27,6 +28,20 @@ def _data_path(spec: object) -> Path | None:
     ):
         return Path(spec)
     return None
+
+
+def check_data_spec(spec: object) -> None:
+    """Check a data spec without measuring or reading it (so a command can refuse a bad one
+    before any work): a data file must be a readable regular file of a known suffix, a
+    material a catalog name or a valid BSDF dict / JSON."""
+    path = _data_path(spec)
+    if path is not None:
+        if path.suffix.lower() not in DATA_SUFFIXES:
+            raise InvalidParameterError(f"{path}: expected a .binary or .npz data file")
+        check_input_file(path)
+        return
+    _, bsdf = bsdf_spec(spec)
+    check_bsdf_dict(bsdf)
 
 
 def load_table(
