@@ -16,9 +16,10 @@ import numpy as np
 
 from brdf import get_model
 
+from . import glsl
 from .albedo import albedo_table
 from .glsl import MAX_LIGHTS
-from .shader_source import PRELUDE, brdf_body, const_name, format_float
+from .shader_source import format_float
 
 _TOKENS = {
     "vec2": "float2",
@@ -44,22 +45,13 @@ def _float3(values) -> str:
 
 
 def parameter_constants(model_name: str, params: Mapping[str, object]) -> str:
-    model = get_model(model_name)
-    checked = model.validate(params)
-    lines = []
-    for p in model.parameters:
-        value = checked[p.name]
-        if p.colour:
-            lines.append(f"static const float3 {const_name(p.name)} = {_float3(value)};")
-        else:
-            lines.append(f"static const float {const_name(p.name)} = {format_float(value)};")
-    return "\n".join(lines) + "\n"
+    """``static const`` declarations of the fitted parameters (the GLSL ones, translated)."""
+    return to_hlsl(glsl.parameter_constants(model_name, params))
 
 
 def brdf_function(model_name: str) -> str:
-    names = {p.name: const_name(p.name) for p in get_model(model_name).parameters}
-    body = brdf_body(model_name, names)
-    return to_hlsl(f"{PRELUDE}\nvec3 brdf(vec3 wi, vec3 wo) {{\n{body}}}\n")
+    """``float3 brdf(float3 wi, float3 wo)`` (the GLSL function, translated)."""
+    return to_hlsl(glsl.brdf_function(model_name))
 
 
 def brdf_include(model_name: str, params: Mapping[str, object], *, title: str = "") -> str:

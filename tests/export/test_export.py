@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fitted_examples import FITTED, fitted
 
 from brdf import MODELS, InvalidParameterError, OutputError, UnknownNameError
 from export import FORMATS, ExportOptions, export_records, select_records
@@ -28,24 +29,6 @@ from export.shader_source import SNIPPETS
 from scenes.scene_defs import AMBIENT_LIGHTS, CAMERA, SCENES, THREE_LIGHTS, PointLight
 
 ROOT = Path(__file__).resolve().parents[2]
-FITTED = {
-    "lambert": {"kd": [0.4, 0.3, 0.2]},
-    "phong": {"kd": [0.2, 0.1, 0.05], "ks": [0.6, 0.5, 0.3], "exponent": 120.0},
-    "blinn-phong": {"kd": [0.24, 0.16, 0.05], "ks": [1.17, 0.81, 0.32], "exponent": 96.5},
-    "torrance-sparrow": {
-        "kd": [0.25, 0.16, 0.03],
-        "ks": [0.62, 0.43, 0.19],
-        "roughness": 0.143,
-        "f0": 1.0,
-    },
-}
-
-
-def fitted(name: str) -> dict:
-    """A fitted-looking parameter set of `name` (a model added later: its defaults)."""
-    model = MODELS[name]
-    return FITTED.get(name) or {k: v.tolist() for k, v in model.default_params().items()}
-
 
 RECORDS = [{"material": "paint", "model": m, "params": fitted(m)} for m in MODELS]
 SCENE = ExportOptions("three-lights", THREE_LIGHTS, CAMERA)
