@@ -38,7 +38,7 @@ def test_cli_fit_is_deterministic(tmp_path):
     a = json.loads((tmp_path / "a" / "params.json").read_text())
     b = json.loads((tmp_path / "b" / "params.json").read_text())
     for ra, rb in zip(a, b, strict=True):
-        for key in ("time_s", "compile_s"):
+        for key in ("time_s", "compile_s", "prepare_s"):  # wall times
             ra.pop(key), rb.pop(key)
     assert a == b
 
