@@ -20,11 +20,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from brdf.checks import check_integer
 from brdf.errors import InvalidParameterError
 
 from .gl import gl_context
 from .raster_lighting import D3D9_SHADE, d3d9_uniforms, physical_uniforms, set_uniforms
 from .scene_defs import LOWPOLY_SEGMENTS, SceneSpec, get_scene, uv_sphere
+from .settings import check_resolution
 
 LIGHTINGS = ("physical", "d3d9")
 SPHERE_SEGMENTS = (256, 512)
@@ -51,12 +53,10 @@ class RasterOptions:
             raise InvalidParameterError(
                 f"lighting must be one of {', '.join(LIGHTINGS)}, got {self.lighting!r}"
             )
-        w, h = self.resolution
-        if not (1 <= w <= 8192 and 1 <= h <= 8192 and 1 <= self.supersample <= 8):
-            raise InvalidParameterError(
-                f"resolution must be in [1, 8192] and supersample in [1, 8], got "
-                f"{self.resolution} x{self.supersample}"
-            )
+        object.__setattr__(self, "resolution", check_resolution(self.resolution))
+        object.__setattr__(
+            self, "supersample", check_integer("supersample", self.supersample, 1, 8)
+        )
 
 
 # --- Camera -----------------------------------------------------------------------------------
