@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import tempfile
 from collections.abc import Callable, Iterator, Sequence
@@ -186,3 +187,15 @@ def write_text_atomic(path: str | os.PathLike, text: str, *, force: bool = True)
     """Write `text` to `path` atomically."""
     with atomic_output(path, force=force) as tmp:
         tmp.write_text(text, encoding="utf-8")
+
+
+def safe_file_name(name: object) -> str:
+    """`name` with every character other than letters, digits, '-', '_' and '.' replaced by
+    '_', for use inside an output file name."""
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in str(name))
+
+
+def json_number(x: float) -> float | None:
+    """`x` as a JSON number: non-finite values (which JSON cannot hold) become None."""
+    x = float(x)
+    return x if math.isfinite(x) else None

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from brdf import BRDFModel
+from brdf.outputs import json_number
 
 STATUSES = ("converged", "max_steps", "failed")
 UNDETERMINED_KS = 1e-9
@@ -76,11 +77,6 @@ class FitResult:
         for key, value in self.extra.items():
             record.setdefault(key, value)
         return record
-
-
-def json_number(x: float) -> float | None:
-    x = float(x)
-    return x if math.isfinite(x) else None
 
 
 def json_value(v: float | tuple) -> float | list | None:

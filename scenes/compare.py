@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from brdf.errors import DataFormatError, InvalidParameterError, OutputError
-from brdf.outputs import prepare_output_dir, write_text_atomic
+from brdf.outputs import json_number, prepare_output_dir, safe_file_name, write_text_atomic
 from brdf.registry import get_model
 
 from .images import REFERENCE_LABEL, image_errors, write_exr, write_png, write_side_by_side
@@ -100,14 +100,6 @@ class Comparison:
     images: Mapping[tuple[str, str], np.ndarray] = field(default_factory=dict, repr=False)
 
 
-def _safe(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
-
-
-def _json_number(x: float) -> float | None:
-    return x if math.isfinite(x) else None
-
-
 def _error_record(ref: Reference, fit: FitToRender, scene: str, errors, seconds, settings):
     return {
         "material": ref.material,
@@ -115,7 +107,7 @@ def _error_record(ref: Reference, fit: FitToRender, scene: str, errors, seconds,
         "label": fit.label,
         "scene": scene,
         "rmse": errors["rmse"],
-        "psnr": _json_number(errors["psnr"]),
+        "psnr": json_number(errors["psnr"]),
         "relative_l2": errors["relative_l2"],
         "peak": errors["peak"],
         "spp": settings.spp,
@@ -153,10 +145,10 @@ def compare(
     ref = resolve_reference(reference)
     fits = select_fits(records, ref.names, models)
     out = Path(out_dir)
-    material_dir = out / _safe(ref.material)
+    material_dir = out / safe_file_name(ref.material)
     labels = [REFERENCE_LABEL] + [f.label for f in fits]
     if not force:
-        targets = [material_dir / f"{s}.{_safe(lab)}.{ext}" for s in scene_names
+        targets = [material_dir / f"{s}.{safe_file_name(lab)}.{ext}" for s in scene_names
                    for lab in labels for ext in ("exr", "png")]  # fmt: skip
         targets += [material_dir / f"{s}.compare.png" for s in scene_names]
         existing = [str(t) for t in [*targets, out / "errors.json"] if t.exists()]
@@ -202,8 +194,8 @@ def _write_comparison(out, material_dir, ref, fits, scene_names, images, errors,
     paths: list[Path] = []
     width, height = settings.resolution
     for (scene_name, label), image in images.items():
-        exr_path = material_dir / f"{scene_name}.{_safe(label)}.exr"
-        png_path = material_dir / f"{scene_name}.{_safe(label)}.png"
+        exr_path = material_dir / f"{scene_name}.{safe_file_name(label)}.exr"
+        png_path = material_dir / f"{scene_name}.{safe_file_name(label)}.png"
         write_exr(exr_path, image, force=force)
         write_png(png_path, image, exposure=exposure, force=force)
         paths += [exr_path, png_path]

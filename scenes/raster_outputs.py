@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from brdf.outputs import prepare_output_dir
+from brdf.outputs import prepare_output_dir, safe_file_name
 
 from .raster import RasterOptions, rasterize
 
@@ -31,10 +31,6 @@ class RasterRun:
 
     records: tuple[dict, ...]
     paths: tuple[Path, ...]
-
-
-def _safe(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in str(name))
 
 
 def comparison_figure(raster: np.ndarray, mitsuba: np.ndarray, errors: Mapping, title: str):
@@ -90,12 +86,12 @@ def raster_records(
     results, paths = [], []
     for r in records:
         material, model = str(r.get("material", "material")), r["model"]
-        folder = out / _safe(material)
+        folder = out / safe_file_name(material)
         prepare_output_dir(folder)
         start = time.perf_counter()
         raster = rasterize(scene_name, model, r["params"], options)
         total = time.perf_counter() - start
-        stem = folder / f"{scene_name}.{_safe(model)}.{tag}"
+        stem = folder / f"{scene_name}.{safe_file_name(model)}.{tag}"
         write_exr(f"{stem}.exr", raster.image, force=force)
         write_png(f"{stem}.png", raster.image, force=force)
         paths += [Path(f"{stem}.exr"), Path(f"{stem}.png")]
@@ -137,7 +133,7 @@ def _compare(scene_name, record, image, options, spp, seed, folder, tag, force, 
         seed=seed,
     )
     seconds = time.perf_counter() - start
-    stem = folder / f"{scene_name}.{_safe(model)}"
+    stem = folder / f"{scene_name}.{safe_file_name(model)}"
     write_exr(f"{stem}.mitsuba.exr", mitsuba, force=force)
     write_png(f"{stem}.mitsuba.png", mitsuba, force=force)
     e = image_errors(mitsuba, image)

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import os
 import sys
 import time
@@ -33,7 +32,7 @@ from pathlib import Path
 
 from brdf.checks import check_stride
 from brdf.errors import InvalidParameterError
-from brdf.outputs import prepare_output_dir, write_text_atomic
+from brdf.outputs import json_number, prepare_output_dir, safe_file_name, write_text_atomic
 from brdf.registry import MODELS, get_model
 from fitting import FitOptions, fit, write_tables
 from fitting.tables import params_rows
@@ -65,7 +64,7 @@ from .report_model import (
     metric_losses,
     package_versions,
 )
-from .report_page import document, safe_name, summary_text
+from .report_page import document, summary_text
 
 
 def _material_info(spec: str) -> tuple[str, str, str]:
@@ -195,7 +194,7 @@ def _report_material(spec: str, plan: ReportPlan, out: Path, bar) -> MaterialRep
             title=f"{name}: theta_h x theta_d slice at phi_d = 90 deg",
         )  # fmt: skip
         for kind, figure in (("lobes", lobes), ("slices", slices)):
-            path = figure_dir / f"{safe_name(name)}.{kind}.png"
+            path = figure_dir / f"{safe_file_name(name)}.{kind}.png"
             save_figure(figure, path)
             figures[kind] = path.relative_to(out).as_posix()
 
@@ -237,18 +236,14 @@ def _real_time(name: str, fits, plan: ReportPlan, comparison, out: Path, figures
     options = RasterOptions(plan.settings.resolution, supersample=REALTIME_SUPERSAMPLE)
     raster = rasterize(scene, model, dict(fit.params), options)
     errors = image_errors(comparison.images[scene, model], raster.image)
-    path = out / "renders" / safe_name(name) / f"{scene}.{safe_name(model)}.realtime.png"
+    path = out / "renders" / safe_file_name(name) / f"{scene}.{safe_file_name(model)}.realtime.png"
     figure = comparison_figure(raster.image, comparison.images[scene, model],
-                               {**errors, "psnr": _finite_or_none(errors["psnr"])},
+                               {**errors, "psnr": json_number(errors["psnr"])},
                                f"{name} - {model} in {scene}: OpenGL | Mitsuba")  # fmt: skip
     save_figure(figure, path)
     figures[f"realtime:{scene}"] = path.relative_to(out).as_posix()
     return {"model": model, "scene": scene, "psnr": errors["psnr"],
             "relative_l2": errors["relative_l2"], "raster_s": raster.setup_s + raster.draw_s}  # fmt: skip
-
-
-def _finite_or_none(x: float) -> float | None:
-    return x if math.isfinite(x) else None
 
 
 def build_report(

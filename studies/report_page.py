@@ -24,10 +24,6 @@ def _fmt(x: object, spec: str = ".4g") -> str:
     return str(x)
 
 
-def safe_name(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
-
-
 def _psnr_of(material: MaterialReport, model: str, scene: str) -> float | None:
     for e in material.render_errors:
         if e.get("model") == model and e.get("scene") == scene:

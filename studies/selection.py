@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from brdf.errors import InvalidParameterError
+from brdf.outputs import json_number
 from brdf.registry import MODELS, get_model
 from fitting import FitOptions, FitResult
 from scenes import Reference, RenderSettings
@@ -209,8 +210,10 @@ class Selection:
                     "cost_ns_per_sample": c.cost_s_per_sample * 1e9,
                     "accepted": c.accepted,
                     "reason": c.reason,
-                    "psnr": None if c.errors is None else _finite(c.errors["psnr"]),
-                    "relative_l2": None if c.errors is None else _finite(c.errors["relative_l2"]),
+                    "psnr": None if c.errors is None else json_number(c.errors["psnr"]),
+                    "relative_l2": None
+                    if c.errors is None
+                    else json_number(c.errors["relative_l2"]),
                 }
                 for c in self.candidates
             ],
@@ -218,10 +221,6 @@ class Selection:
             "per_channel_colour": None if self.channels is None else self.channels.needed,
         }
         return record
-
-
-def _finite(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
 
 
 def _colour_spreads(result: FitResult) -> dict[str, float]:
