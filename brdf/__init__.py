@@ -38,6 +38,7 @@ from .merl import (
     read_merl,
     write_merl,
 )
+from .microfacet import ggx_d, smith_visibility
 from .outputs import check_output_dir, check_output_file, prepare_output_dir, replace_together
 from .registry import MODELS, get_model, parse_model_list
 from .samples import Samples, read_samples, write_samples
@@ -80,5 +81,7 @@ __all__ = [
     "Params",
     "UnknownNameError",
     "get_model",
+    "ggx_d",
+    "smith_visibility",
     "parse_model_list",
 ]

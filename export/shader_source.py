@@ -13,7 +13,8 @@ unnormalised half vector and 1 - r.wo = |r - wo|^2 / 2, through a series ``brdf_
 that exponents up to 1e6 and roughness down to 1e-4 keep their float32 accuracy near the peak
 (1 - cos computed as a difference would lose it).
 
-Adding a model is one entry in `SNIPPETS`.
+The GGX helpers (`brdf_ggx`, `brdf_schlick`) are in the PRELUDE, shared by the GGX-based
+snippets. Adding a model is one entry in `SNIPPETS`.
 """
 
 from __future__ import annotations
@@ -35,6 +36,29 @@ float brdf_log1p(float t) {
         return t * (1.0 - t * (0.5 - t * (1.0 / 3.0 - t * 0.25)));
     }
     return log(1.0 + t);
+}
+
+// GGX D G2 / (4 cos_i cos_o), height-correlated Smith, from the unnormalised half vector:
+// D = (a2 / pi) ((1 + tan^2) / (a2 + tan^2))^2, V = 0.5 / (cos_o root_i + cos_i root_o).
+float brdf_ggx(vec3 wi, vec3 wo, float alpha) {
+    vec3 v = wi + wo;
+    if (v.z <= 0.0) {
+        return 0.0;
+    }
+    float tan2 = dot(v.xy, v.xy) / (v.z * v.z);
+    float a2 = alpha * alpha;
+    float ratio = (1.0 + tan2) / (a2 + tan2);
+    float d = a2 * ratio * ratio / BRDF_PI;
+    float root_i = sqrt(wi.z * wi.z * (1.0 - a2) + a2);
+    float root_o = sqrt(wo.z * wo.z * (1.0 - a2) + a2);
+    return d * 0.5 / (wo.z * root_i + wi.z * root_o);
+}
+
+// Schlick's (1 - wo . h)^5 with wo . h = |wi + wo| / 2.
+float brdf_schlick(vec3 wi, vec3 wo) {
+    vec3 v = wi + wo;
+    float s = clamp(1.0 - max(0.5 * sqrt(dot(v, v)), 1e-9), 0.0, 1.0);
+    return s * s * s * s * s;
 }
 """
 
@@ -85,6 +109,12 @@ SNIPPETS: Mapping[str, str] = MappingProxyType(
     float s = clamp(1.0 - wo_h, 0.0, 1.0);
     float f = ${f0} + (1.0 - ${f0}) * (s * s * s * s * s);
     return ${kd} / BRDF_PI + ${ks} * (d * g * f * 0.25 / wi.z / wo.z);
+""",
+        "ggx": _HORIZON
+        + """\
+    float lobe = brdf_ggx(wi, wo, ${roughness});
+    vec3 f = ${f0} + (vec3(1.0, 1.0, 1.0) - ${f0}) * brdf_schlick(wi, wo);
+    return ${kd} / BRDF_PI + ${ks} * f * lobe;
 """,
     }
 )

@@ -108,8 +108,12 @@ def merge_rows(form: SeparableForm, features: Mapping, a, ya, energy: float) -> 
     (t = a y per channel). Projecting onto an orthonormal basis of span(u1, u2), from the
     2 x 2 Gram matrix G = V diag(lam) V^T (rows R = sqrt(lam) V^T, targets
     z = lam^-1/2 V^T U^T t), keeps the loss up to a constant and its gradient and
-    Gauss-Newton matrix exactly. Returns None unless merging shrinks the data 4 times.
+    Gauss-Newton matrix exactly. Returns None unless merging shrinks the data 4 times, and
+    always for a form with three linear columns (a Fresnel split, GGX): its columns a L and
+    a w L do not share one scale per group, so there is no such 2-row merge.
     """
+    if form.fresnel is not None or form.core is None:
+        return None
     keys = np.stack([np.asarray(features[k], dtype=np.float64) for k in form.group_features], 1)
     groups = _group_ids(keys, limit=len(a) // 8)
     if groups is None:

@@ -4,7 +4,8 @@ closed form.
 
 After the closed-form albedos the loss L(u) is a function of the p <= 2 searched variables
 only, and it depends on them only through five sums over the rows, S = (b1.b2, b2.b2,
-b2.ya_c) with b2 = s2 * lobe(u): L = F(S). One pass over the rows gives S, its Jacobian and
+b2.ya_c) with b2 = s2 * lobe(u): L = F(S). (With k linear columns, GGX's three, S is the
+Gram matrix of the columns and their products with ya_c.) One pass over the rows gives S, its Jacobian and
 its Hessian from the lobe's first and second derivatives (elementwise, forward mode); the
 gradient and the exact Hessian of L follow from the derivatives of F on those five numbers.
 So a step costs about one pass over the rows and the search converges quadratically, where
@@ -25,8 +26,9 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
+from .nnls import nnls, nnls2
 from .problem import Problem
-from .solve import losses, nnls2, physical, residual_fn
+from .solve import lobe_columns, losses, physical, residual_fn
 
 MAX_STEP = 0.5
 HALVINGS = 8
@@ -34,6 +36,8 @@ HALVINGS = 8
 
 def _loss_derivatives(problem: Problem, data: dict):
     """u (p,) -> (L, gradient (p,), Hessian (p, p)) of the projected loss."""
+    if problem.form.n_columns > 2:
+        return _column_loss_derivatives(problem, data)
     _, transforms = residual_fn(problem)
     names = problem.search_names
     b1, ya, s2 = data["b1"], data["ya"], data["s2"]
@@ -71,6 +75,38 @@ def _loss_derivatives(problem: Problem, data: dict):
         s_uu = s_uu.at[1].add(2.0 * products)
         value, f_s = jax.value_and_grad(loss_of_sums)(sums(b2, b2))
         f_ss = jax.hessian(loss_of_sums)(sums(b2, b2))
+        hessian = s_u.T @ f_ss @ s_u + jnp.einsum("a,ajk->jk", f_s, s_uu)
+        return value, f_s @ s_u, hessian
+
+    return derivatives
+
+
+def _column_loss_derivatives(problem: Problem, data: dict):
+    """`_loss_derivatives` for k linear columns (b1 = a/pi, b_2(u), ..., b_k(u)): the loss is
+    F(S) of the sums S = (Gram of the columns, their products with ya), and S's Jacobian and
+    Hessian in u come from forward-mode derivatives of one pass over the rows."""
+    _, transforms = residual_fn(problem)
+    names = problem.search_names
+    b1, ya = data["b1"], data["ya"]
+    constant = jnp.sum(ya * ya) + data.get("constant", 0.0)
+
+    def sums(u):
+        shape = physical(transforms, dict(zip(names, u, strict=True)), data)
+        basis = jnp.stack((b1, *lobe_columns(problem, shape, data)))  # (k, N)
+        return jnp.concatenate([(basis @ basis.T).reshape(-1), (ya @ basis.T).reshape(-1)])
+
+    def loss_of_sums(s):
+        k = int(round((-3 + (9 + 4 * s.size) ** 0.5) / 2))  # s.size = k^2 + 3 k
+        gram, h = s[: k * k].reshape(k, k), s[k * k :].reshape(3, k)
+        c = nnls(gram, h)
+        return jnp.einsum("cj,jk,ck->", c, gram, c) - 2.0 * jnp.sum(c * h) + constant
+
+    def derivatives(u):
+        s = sums(u)
+        s_u = jax.jacfwd(sums)(u)  # (m, p)
+        s_uu = jax.jacfwd(jax.jacfwd(sums))(u)  # (m, p, p)
+        value, f_s = jax.value_and_grad(loss_of_sums)(s)
+        f_ss = jax.hessian(loss_of_sums)(s)
         hessian = s_u.T @ f_ss @ s_u + jnp.einsum("a,ajk->jk", f_s, s_uu)
         return value, f_s @ s_u, hessian
 

@@ -95,7 +95,8 @@ def solver_arrays(problem: Problem, rows: FitRows, dtype, *, compress: bool = Tr
                 return cast_arrays(pad_rows(merged, len(merged["b1"]), {}), dtype)
         arrays = {"b1": a / np.pi, "s2": a, "ya": ya, "features": features,
                   "energy": np.asarray(energy)}  # fmt: skip
-        return cast_arrays(pad_rows(arrays, n, {"log_geometry": -np.inf}), dtype)
+        fills = {"log_geometry": -np.inf, "cos_i": 1.0, "cos_o": 1.0}
+        return cast_arrays(pad_rows(arrays, n, fills), dtype)
     arrays: dict[str, Any] = {
         "values": values.T,
         "cos_i": cos_i,
@@ -106,7 +107,7 @@ def solver_arrays(problem: Problem, rows: FitRows, dtype, *, compress: bool = Tr
         arrays["features"] = features
     else:
         arrays["wi"], arrays["wo"] = wi.T, wo.T
-    out = pad_rows(arrays, n, {"cos_i": 1.0, "log_geometry": -np.inf})
+    out = pad_rows(arrays, n, {"cos_i": 1.0, "cos_o": 1.0, "log_geometry": -np.inf})
     if form is None:  # padding directions: straight up, so that any model stays finite
         out["wi"][2, n:] = 1.0
         out["wo"][2, n:] = 1.0

@@ -144,6 +144,12 @@ def _parameter_notes(params: Mapping, model: BRDFModel, held: Mapping, value_sca
             notes.append(f"{p.name} at its upper limit {p.upper:g} (the optimum is on the bound)")
         if p.name in ("roughness",) and v <= 1e-3:
             notes.append(f"{p.name}={float(v):.3g} at the narrow end (the data do not resolve it)")
+    if "f0" in params and np.shape(params["f0"]) == (3,) and "ks" in params:
+        zero = [c for c, k in zip("RGB", np.asarray(params["ks"]), strict=True) if k <= 0]
+        if zero:
+            notes.append(
+                f"f0 reported as 0.5 in channel(s) {''.join(zero)} where ks = 0 (undetermined)"
+            )
     if "ks" in params and np.max(np.asarray(params["ks"])) <= UNDETERMINED_KS * value_scale:
         shape = [n for n in model.parameter_names if n not in ("kd", "ks")]
         notes.append(

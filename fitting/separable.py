@@ -1,6 +1,6 @@
 """Each registry model written as  f_r = kd / pi + ks * lobe(shape; geometry).
 
-kd and ks (RGB) enter linearly; the lobe depends on the shape parameters (exponent, or
+kd and ks (RGB) enter linearly (GGX: kd, ks f0 and ks (1 - f0), see `fresnel`); the lobe depends on the shape parameters (exponent, or
 roughness and f0) and on geometric terms that depend only on the directions. Those terms
 are computed once per data set (`features`), so evaluating a lobe during a fit costs a few
 flops per sample. The formulas mirror the model modules exactly (tests compare them with
@@ -17,7 +17,7 @@ from types import MappingProxyType
 import jax.numpy as jnp
 import numpy as np
 
-from brdf import COS_FLOOR
+from brdf import COS_FLOOR, ggx_d, smith_visibility
 
 Features = Mapping[str, np.ndarray]
 
@@ -33,7 +33,12 @@ class SeparableForm:
     For compression the lobe also factors as  lobe = exp(log_scale) * core(shape, g), where
     the feature `log_scale` (None: a scale of 1) does not depend on the shape and `core`
     reads only the features named in `group_features`: samples sharing those features can
-    be merged exactly (see `engine._compress`).
+    be merged exactly (see `merge`).
+
+    `fresnel` (GGX): the name of the feature w = (1 - wo.h)^5. The lobe is then the lobe
+    without Fresnel, L, and ks F L = (ks f0) L + (ks (1 - f0)) w L: three linear columns per
+    channel (a/pi, a L, a w L) with coefficients kd, p = ks f0, q = ks (1 - f0), all >= 0.
+    Such forms have no `core` (three columns do not merge).
     """
 
     model_name: str
@@ -43,6 +48,14 @@ class SeparableForm:
     core: Callable[[Mapping[str, jnp.ndarray], Features], jnp.ndarray] | None = None
     group_features: tuple[str, ...] = ()
     log_scale: str | None = None
+    fresnel: str | None = None
+
+    @property
+    def n_columns(self) -> int:
+        """Linear columns per channel: 1 (Lambert), 2 (kd, ks) or 3 (kd, ks f0, ks (1 - f0))."""
+        if self.lobe is None:
+            return 1
+        return 3 if self.fresnel is not None else 2
 
 
 def _safe_log_positive(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -131,6 +144,26 @@ def _torrance_core(shape: Mapping[str, jnp.ndarray], f: Features) -> jnp.ndarray
     return jnp.exp(-f["tan2"] / (m * m) - 2.0 * jnp.log(m)) * fresnel
 
 
+def _ggx_features(wi: np.ndarray, wo: np.ndarray) -> dict[str, np.ndarray]:
+    cos_h, wo_h = _half_terms(wi, wo)
+    cf = np.maximum(cos_h, COS_FLOOR)
+    c2 = cf * cf
+    return {
+        "tan2": np.where(cos_h > 0, (1.0 - c2) / c2, np.inf),
+        "cos_i": np.maximum(wi[:, 2], COS_FLOOR),
+        "cos_o": np.maximum(wo[:, 2], COS_FLOOR),
+        "schlick": np.clip(1.0 - np.maximum(wo_h, COS_FLOOR), 0.0, 1.0) ** 5,
+    }
+
+
+def _ggx_lobe(shape: Mapping[str, jnp.ndarray], f: Features) -> jnp.ndarray:
+    """D G2 / (4 cos_i cos_o) of `brdf.microfacet` (no Fresnel); 0 where theta_h >= 90 deg."""
+    alpha = shape["roughness"]
+    up = jnp.isfinite(f["tan2"])
+    d = ggx_d(jnp.where(up, f["tan2"], 0.0), alpha)
+    return jnp.where(up, d * smith_visibility(f["cos_i"], f["cos_o"], alpha), 0.0)
+
+
 SEPARABLE_FORMS: Mapping[str, SeparableForm] = MappingProxyType(
     {
         "lambert": SeparableForm("lambert", (), _no_features, None),
@@ -145,6 +178,9 @@ SEPARABLE_FORMS: Mapping[str, SeparableForm] = MappingProxyType(
         "torrance-sparrow": SeparableForm(
             "torrance-sparrow", ("roughness", "f0"), _torrance_features, _torrance_lobe,
             _torrance_core, ("tan2", "schlick"), "log_geometry",
+        ),
+        "ggx": SeparableForm(
+            "ggx", ("roughness",), _ggx_features, _ggx_lobe, fresnel="schlick",
         ),
     }
 )  # fmt: skip

@@ -2,7 +2,8 @@
 
 Variable projection (the linear "ngan" metric): kd and ks enter linearly, so for given shape
 parameters (exponent, or roughness and f0) they are the exact non-negative least-squares
-solution of a 2-column problem per channel, computed in closed form; the optimistix solver
+solution of a 2-column problem per channel (3 columns for GGX: kd, ks f0, ks (1 - f0); see
+`nnls`), computed in closed form; the optimistix solver
 searches only the shape. Otherwise every parameter is searched jointly through the smooth
 transforms of `fitting.transforms`.
 
@@ -22,6 +23,7 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from .metrics import error_measures, metric_residual
+from .nnls import nnls, nnls2, safe_div
 from .problem import Problem
 from .transforms import Transform, model_transforms
 
@@ -38,45 +40,54 @@ def solve_outcome(result) -> tuple[str, str]:
     return "failed", text.strip().splitlines()[0]
 
 
-def safe_div(a, b):
-    ok = b > 0
-    return jnp.where(ok, a / jnp.where(ok, b, 1.0), 0.0)
-
-
-def nnls2(g11, g12, g22, h1, h2):
-    """argmin over c1, c2 >= 0 of c^T G c - 2 c^T h, per channel (h1, h2 of shape (3,))."""
-    det = g11 * g22 - g12 * g12
-    well = det > 1e-12 * g11 * g22
-    c1u = safe_div(g22 * h1 - g12 * h2, jnp.where(well, det, 0.0))
-    c2u = safe_div(g11 * h2 - g12 * h1, jnp.where(well, det, 0.0))
-    only1 = safe_div(jnp.maximum(h1, 0.0), g11)
-    only2 = safe_div(jnp.maximum(h2, 0.0), g22)
-    # Objective (up to a constant) of the two one-column candidates; the unconstrained
-    # solution is the optimum of the convex problem whenever it is feasible.
-    obj1 = only1 * only1 * g11 - 2.0 * only1 * h1
-    obj2 = only2 * only2 * g22 - 2.0 * only2 * h2
-    inside = well & (c1u >= 0) & (c2u >= 0)
-    use1 = obj1 <= obj2
-    c1 = jnp.where(inside, c1u, jnp.where(use1, only1, 0.0))
-    c2 = jnp.where(inside, c2u, jnp.where(use1, 0.0, only2))
-    return c1, c2
+def lobe_columns(problem: Problem, shape: Mapping, data: Mapping) -> tuple:
+    """The linear columns beyond b1 = a/pi for given shape parameters: (s2 * lobe,), or
+    (s2 * lobe, s2 * lobe * w) for a form with a Fresnel split (see `SeparableForm`)."""
+    form = problem.form
+    lobe_fn = form.core if "constant" in data else form.lobe
+    b2 = data["s2"] * lobe_fn(shape, data["features"])
+    if form.fresnel is None:
+        return (b2,)
+    return (b2, b2 * data["features"][form.fresnel])
 
 
 def albedos(problem: Problem, shape: Mapping, data: Mapping):
-    """Closed-form kd, ks (3,) for given shape parameters, and the lobe basis s2 * lobe."""
+    """Closed-form non-negative linear coefficients (k arrays of shape (3,): kd, ks, or kd,
+    ks f0, ks (1 - f0)) for given shape parameters, and their columns (b1, ...)."""
     b1, ya = data["b1"], data["ya"]
     g11 = jnp.sum(b1 * b1)
     h1 = jnp.sum(b1 * ya, axis=-1)
     if problem.form.lobe is None:
-        return safe_div(jnp.maximum(h1, 0.0), g11), jnp.zeros(3, b1.dtype), jnp.zeros_like(b1)
-    lobe_fn = problem.form.core if "constant" in data else problem.form.lobe
-    b2 = data["s2"] * lobe_fn(shape, data["features"])
-    kd, ks = nnls2(g11, jnp.sum(b1 * b2), jnp.sum(b2 * b2), h1, jnp.sum(b2 * ya, axis=-1))
-    return kd, ks, b2
+        return (safe_div(jnp.maximum(h1, 0.0), g11),), (b1,)
+    columns = (b1, *lobe_columns(problem, shape, data))
+    if len(columns) == 2:
+        b2 = columns[1]
+        kd, ks = nnls2(g11, jnp.sum(b1 * b2), jnp.sum(b2 * b2), h1, jnp.sum(b2 * ya, axis=-1))
+        return (kd, ks), columns
+    basis = jnp.stack(columns)  # (k, N)
+    coefficients = nnls(basis @ basis.T, ya @ basis.T)  # (3, k)
+    return tuple(coefficients[:, j] for j in range(len(columns))), columns
 
 
-def projected_residual(kd, ks, b2, data):
-    return data["ya"] - kd[:, None] * data["b1"] - ks[:, None] * b2
+def linear_params(problem: Problem, coefficients: tuple) -> dict:
+    """The public parameters of closed-form coefficients: kd (and ks); with a Fresnel split
+    ks = p + q and f0 = p / (p + q), f0 = 0.5 where ks = 0 (undetermined)."""
+    params = {"kd": coefficients[0]}
+    if len(coefficients) == 2 and "ks" in problem.model.parameter_names:
+        params["ks"] = coefficients[1]
+    elif len(coefficients) == 3:
+        p, q = coefficients[1], coefficients[2]
+        ks = p + q
+        params["ks"] = ks
+        params["f0"] = jnp.where(ks > 0, safe_div(p, ks), 0.5)
+    return params
+
+
+def projected_residual(coefficients: tuple, columns: tuple, data) -> jnp.ndarray:
+    r = data["ya"]
+    for c, b in zip(coefficients, columns, strict=True):
+        r = r - c[:, None] * b[None, :]
+    return r
 
 
 def model_values(problem: Problem, params: Mapping, data: Mapping) -> jnp.ndarray:
@@ -86,7 +97,11 @@ def model_values(problem: Problem, params: Mapping, data: Mapping) -> jnp.ndarra
         return problem.model.eval(params, data["wi"], data["wo"]).T
     value = jnp.broadcast_to((params["kd"] / jnp.pi)[:, None], data["values"].shape)
     if form.lobe is not None:
-        value = value + params["ks"][:, None] * form.lobe(params, data["features"])
+        lobe = form.lobe(params, data["features"])[None, :]
+        if form.fresnel is not None:
+            f0 = params["f0"][:, None]
+            lobe = lobe * (f0 + (1.0 - f0) * data["features"][form.fresnel][None, :])
+        value = value + params["ks"][:, None] * lobe
     return value
 
 
@@ -101,8 +116,8 @@ def residual_fn(problem: Problem):
     if problem.projection:
 
         def residual(u, data):
-            kd, ks, b2 = albedos(problem, physical(transforms, u, data), data)
-            return projected_residual(kd, ks, b2, data)
+            coefficients, columns = albedos(problem, physical(transforms, u, data), data)
+            return projected_residual(coefficients, columns, data)
 
     else:
 
@@ -148,11 +163,9 @@ def _optimise(residual, u0: dict, data: dict, problem: Problem):
 def losses(problem: Problem, params: dict, data: dict):
     """(params with the closed-form albedos, loss, rmse, relative error) at `params`."""
     if problem.projection:
-        kd, ks, b2 = albedos(problem, params, data)
-        params = {**params, "kd": kd}
-        if "ks" in problem.model.parameter_names:
-            params["ks"] = ks
-        r = projected_residual(kd, ks, b2, data)
+        coefficients, columns = albedos(problem, params, data)
+        params = {**params, **linear_params(problem, coefficients)}
+        r = projected_residual(coefficients, columns, data)
         loss = jnp.sum(r * r) + data.get("constant", 0.0)
         rmse = jnp.sqrt(loss)  # the ngan loss is the mean square of d (see metrics)
         energy = data["energy"]

@@ -8,7 +8,8 @@ From the fitted samples alone (no randomness):
    specular peak (smallest theta_h) -> peak height P;
 3. width: a weighted straight-line fit of log e against the lobe's own coordinate, over
    the samples where e > P/20 -- log(n.h) (Blinn-Phong) or log(r.wo) (Phong), slope =
-   exponent; -tan^2(theta_h) (Torrance-Sparrow), slope = 1/roughness^2;
+   exponent; -tan^2(theta_h) (Torrance-Sparrow, GGX), slope = 1/roughness^2 (GGX:
+   2/alpha^2);
 4. ks from P and the lobe's peak value at that shape.
 Values are clipped into safe ranges; a flat (lobe-free) data set gets a broad lobe and a
 small ks. Data sets larger than INIT_SAMPLES are read through a regular subsample (every
@@ -92,15 +93,17 @@ def initial_params(
         params["exponent"] = np.asarray(n)
         norm = (n + 2.0) / (2.0 * np.pi) if model.name == "phong" else (n + 8.0) / (8.0 * np.pi)
     if "roughness" in names:
+        # Near its peak log D falls as -tan^2 / m^2 (Beckmann) or -2 tan^2 / alpha^2 (GGX).
+        width = 2.0 if model.name == "ggx" else 1.0
         m = (
-            float(np.clip(1.0 / np.sqrt(slope), 0.005, 0.95))
+            float(np.clip(np.sqrt(width / slope), 0.005, 0.95))
             if np.isfinite(slope) and slope > 0
             else 0.3
         )
         params["roughness"] = np.asarray(m)
         norm = 1.0 / (4.0 * np.pi * m * m)
     if "f0" in names:
-        params["f0"] = np.asarray(0.5)
+        params["f0"] = np.full(model.parameter("f0").shape, 0.5)
     if "ks" in names:
         ks = peak_rgb / norm if peak > 0 else np.zeros(3)
         params["ks"] = np.maximum(ks, _SMALL_ALBEDO)
@@ -121,7 +124,7 @@ def random_start(
         elif name == "roughness":
             start[name] = np.asarray(10 ** rng.uniform(-2.3, 0.0))
         elif name == "f0":
-            start[name] = np.asarray(rng.uniform(0.02, 0.98))
+            start[name] = np.asarray(rng.uniform(0.02, 0.98, size=p.shape))
         elif p.colour:
             start[name] = np.asarray(base[name]) * np.exp(rng.normal(0.0, 0.5, size=3))
         else:

@@ -15,7 +15,8 @@ otherwise the cosine hemisphere. ``a_d = mean(kd)``; ``a_s = mean(ks)`` for Phon
 Blinn-Phong and ``mean(ks) * (f0 + (1 - f0) / 21)`` for Torrance-Sparrow (the cosine-weighted
 hemispherical mean of Schlick's F). Lobes: Phong, cos^n about the mirror direction,
 pdf (n+1)/(2 pi) cos^n; Blinn-Phong, half vector with pdf_h (n+1)/(2 pi) (n.h)^n; Beckmann,
-half vector with pdf_h D(h) (n.h); a half-vector pdf maps to wo by 1 / (4 wo.h). ``pdf`` is
+half vector with pdf_h D(h) (n.h) (GGX the same, `scenes.microfacet_twins`); a half-vector
+pdf maps to wo by 1 / (4 wo.h). ``pdf`` is
 the same mixture density, so ``sample`` and ``pdf`` agree exactly.
 
 The plugin classes are defined inside `_plugin_classes` (one long function) because their base
@@ -38,6 +39,7 @@ from brdf.errors import DataFormatError
 from brdf.merl import MERL_SHAPE
 from brdf.registry import MODELS, get_model
 
+from . import microfacet_twins as ggx_twins
 from ._mitsuba import load_mitsuba
 
 TABLE_PLUGIN = "merl_table"
@@ -263,6 +265,9 @@ TWINS: Mapping[str, DrJitTwin] = {
     "blinn-phong": DrJitTwin(_blinn_phong, _blinn_phong_sample, _blinn_phong_pdf, _albedo_ks),
     "torrance-sparrow": DrJitTwin(
         _torrance_sparrow, _beckmann_sample, _beckmann_pdf, _albedo_ks_schlick
+    ),
+    "ggx": DrJitTwin(
+        ggx_twins.ggx_f_r, ggx_twins.ggx_sample, ggx_twins.ggx_pdf, ggx_twins.ggx_albedo
     ),
 }
 """Registry model name -> Dr.Jit twin. `register_plugins` fails on a model missing here."""

@@ -101,6 +101,10 @@ LOBE_SWEEP = {
     "torrance-sparrow": [
         {"roughness": m, "f0": f0} for m, f0 in itertools.product((0.05, 0.3, 1.0), (0.04, 1.0))
     ],
+    "ggx": [
+        {"roughness": a, "f0": f0}
+        for a, f0 in itertools.product((0.05, 0.3, 1.0), ((0.04, 0.5, 1.0), (1.0, 1.0, 1.0)))
+    ],
 }
 
 
@@ -258,7 +262,8 @@ def test_model_validate_rejects_impossible_parameters(name):
 
 
 def test_registry_names_and_errors():
-    assert MODEL_NAMES == ["lambert", "phong", "blinn-phong", "torrance-sparrow"]
+    assert MODEL_NAMES[:4] == ["lambert", "phong", "blinn-phong", "torrance-sparrow"]
+    assert "ggx" in MODEL_NAMES
     assert [m.name for m in parse_model_list("phong, torrance-sparrow")] == [
         "phong",
         "torrance-sparrow",

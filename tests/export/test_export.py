@@ -78,7 +78,7 @@ def test_export_refuses_to_replace_without_force_and_writes_nothing_on_bad_param
 
 def test_select_records_filters_and_names_what_exists():
     assert [r["model"] for r in select_records(RECORDS, model="phong")] == ["phong"]
-    assert len(select_records(RECORDS, material="paint")) == 4
+    assert len(select_records(RECORDS, material="paint")) == len(MODELS)
     with pytest.raises(InvalidParameterError, match="paint/lambert"):
         select_records(RECORDS, material="chrome")
 

@@ -27,6 +27,12 @@ TRUTH = {
         "roughness": 0.15,
         "f0": 0.3,
     },
+    "ggx": {
+        "kd": (0.5, 0.3, 0.2),
+        "ks": (0.2, 0.3, 0.4),
+        "roughness": 0.15,
+        "f0": (0.9, 0.5, 0.1),
+    },
 }
 
 
@@ -67,7 +73,11 @@ def test_separable_form_matches_model_eval(name):
         value = np.broadcast_to(np.asarray(p["kd"]) / np.pi, expected.shape)
         if form.lobe is not None:
             feats = {k: jnp.asarray(v) for k, v in form.features(wi, wo).items()}
-            value = value + np.asarray(p["ks"]) * np.asarray(form.lobe(p, feats))[:, None]
+            lobe = np.asarray(form.lobe(p, feats))[:, None]
+            if form.fresnel is not None:  # the lobe without Fresnel, times Schlick's F
+                w = np.asarray(feats[form.fresnel])[:, None]
+                lobe = lobe * (np.asarray(p["f0"]) + (1.0 - np.asarray(p["f0"])) * w)
+            value = value + np.asarray(p["ks"]) * lobe
     np.testing.assert_allclose(value, expected, rtol=1e-12, atol=1e-14)
 
 

@@ -1,0 +1,114 @@
+"""Dr.Jit twins of the GGX-based models (see `scenes.plugins` for the conventions).
+
+f_r mirrors `brdf.microfacet` term by term (unnormalised half vector, D from tan^2 theta_h,
+V = G2 / (4 cos_i cos_o) without dividing by a cosine). Lobe sampling draws the GGX half
+vector from D(h) cos theta_h (tan^2 theta_h = alpha^2 u / (1 - u), uniform azimuth) and
+reflects wi about it; the pdf over wo is D(h) cos theta_h / (4 wo . h).
+"""
+
+from __future__ import annotations
+
+import math
+
+_COS_FLOOR = 1e-9
+_INV_PI = 1.0 / math.pi
+SCHLICK_MEAN = 1.0 / 21.0  # integral of (1 - mu)^5 2 mu dmu over [0, 1]
+
+
+def half_geometry(dr, wi, wo):
+    """(tan^2 theta_h, wo . h, cos_i, cos_o, half vector above the horizon)."""
+    v = wi + wo
+    n2 = dr.maximum(v.x * v.x + v.y * v.y + v.z * v.z, _COS_FLOOR * _COS_FLOOR)
+    vz_safe = dr.maximum(v.z, _COS_FLOOR)
+    slope_x, slope_y = v.x / vz_safe, v.y / vz_safe
+    return (
+        slope_x * slope_x + slope_y * slope_y,
+        dr.maximum(0.5 * dr.sqrt(n2), _COS_FLOOR),
+        dr.maximum(wi.z, _COS_FLOOR),
+        dr.maximum(wo.z, _COS_FLOOR),
+        v.z > 0,
+    )
+
+
+def ggx_d(dr, tan2, alpha):
+    a2 = alpha * alpha
+    ratio = (1.0 + tan2) / (a2 + tan2)
+    return a2 * ratio * ratio * _INV_PI
+
+
+def smith_visibility(dr, cos_i, cos_o, alpha):
+    a2 = alpha * alpha
+    root_i = dr.sqrt(cos_i * cos_i * (1.0 - a2) + a2)
+    root_o = dr.sqrt(cos_o * cos_o * (1.0 - a2) + a2)
+    return 0.5 / (cos_o * root_i + cos_i * root_o)
+
+
+def ggx_lobe(dr, geometry, alpha):
+    tan2, _, cos_i, cos_o, up = geometry
+    return dr.select(up, ggx_d(dr, tan2, alpha) * smith_visibility(dr, cos_i, cos_o, alpha), 0.0)
+
+
+def schlick_weight(dr, geometry):
+    return dr.power(dr.clip(1.0 - geometry[1], 0.0, 1.0), 5)
+
+
+def ggx_f_r(mi, p, wi, wo):
+    import drjit as dr
+
+    geometry = half_geometry(dr, wi, wo)
+    lobe = ggx_lobe(dr, geometry, p["roughness"])
+    f0 = p["f0"]
+    fresnel = f0 + (1.0 - f0) * schlick_weight(dr, geometry)
+    return p["kd"] * _INV_PI + p["ks"] * fresnel * lobe
+
+
+def _frame(mi, cos_t, u):
+    import drjit as dr
+
+    sin_t = dr.safe_sqrt(1.0 - cos_t * cos_t)
+    s, c = dr.sincos(2.0 * dr.pi * u)
+    return mi.Vector3f(sin_t * c, sin_t * s, cos_t)
+
+
+def ggx_half_sample(mi, alpha, wi, u2):
+    """wo reflected about a half vector drawn from D(h) cos theta_h."""
+    import drjit as dr
+
+    u = dr.minimum(u2.x, 1.0 - 1e-7)
+    tan2 = alpha * alpha * u / (1.0 - u)
+    h = _frame(mi, dr.rsqrt(1.0 + tan2), u2.y)
+    return 2.0 * dr.dot(wi, h) * h - wi
+
+
+def ggx_half_pdf(mi, alpha, wi, wo):
+    """Density over wo of `ggx_half_sample`."""
+    import drjit as dr
+
+    v = wi + wo
+    norm2 = dr.squared_norm(v)
+    ok0 = norm2 > 0
+    h = dr.select(ok0, v * dr.rsqrt(dr.select(ok0, norm2, 1.0)), mi.Vector3f(0, 0, 1))
+    wo_h = dr.dot(wo, h)
+    ok = (wo_h > 0) & (h.z > 0)
+    cos_h = dr.maximum(h.z, _COS_FLOOR)
+    tan2 = dr.maximum(1.0 - cos_h * cos_h, 0.0) / (cos_h * cos_h)
+    pdf_h = ggx_d(dr, tan2, alpha) * cos_h
+    return dr.select(ok, pdf_h / (4.0 * dr.select(ok, wo_h, 1.0)), 0.0)
+
+
+def _mean(c):
+    return (c.x + c.y + c.z) / 3.0
+
+
+def ggx_sample(mi, p, wi, u2):
+    return ggx_half_sample(mi, p["roughness"], wi, u2)
+
+
+def ggx_pdf(mi, p, wi, wo):
+    return ggx_half_pdf(mi, p["roughness"], wi, wo)
+
+
+def ggx_albedo(mi, p):
+    """mean(ks) times the cosine-weighted hemispherical mean of Schlick's F."""
+    f0 = p["f0"]
+    return _mean(p["ks"]) * _mean(f0 + (1.0 - f0) * SCHLICK_MEAN)
