@@ -29,6 +29,9 @@ class Parameter:
     description: str
     lower_open: bool = False
     default: float = 0.5
+    fit_lower: float | None = None
+    """Lower end the fitting transforms use instead of `lower` (a tiny positive value where
+    the range's own end is a degenerate limit, as glTF's roughness 0, a perfect mirror)."""
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -59,6 +62,8 @@ class BRDFModel:
     energy_note: str = ""
     specular_albedo_bound: float = 1.0
     """Largest directional albedo of the specular term per unit ks (0 for a diffuse-only model)."""
+    plausible: Callable[[Mapping[str, object]], bool] | None = None
+    """The energy-conservation test of a model without kd and ks (glTF)."""
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -106,7 +111,10 @@ class BRDFModel:
         return checked
 
     def is_physically_plausible(self, params: Mapping[str, object]) -> bool:
-        """True when kd + specular_albedo_bound * ks <= 1 in every channel (energy conserving)."""
+        """True when kd + specular_albedo_bound * ks <= 1 in every channel (energy conserving),
+        or the model's own `plausible` test where it has one."""
+        if self.plausible is not None:
+            return bool(self.plausible(params))
         kd = np.asarray(params["kd"], dtype=np.float64)
         ks = np.asarray(params.get("ks", 0.0), dtype=np.float64)
         return bool(np.all(kd + self.specular_albedo_bound * ks <= 1.0))

@@ -8,15 +8,15 @@ from __future__ import annotations
 from collections.abc import Mapping
 from types import MappingProxyType
 
-from . import blinn_phong, ggx, lambert, phong, torrance_sparrow
+from . import blinn_phong, ggx, gltf, lambert, phong, torrance_sparrow
 from ._model import BRDFModel
 from .errors import UnknownNameError
 
 MODELS: Mapping[str, BRDFModel] = MappingProxyType(
-    {m.MODEL.name: m.MODEL for m in (lambert, phong, blinn_phong, torrance_sparrow, ggx)}
+    {m.MODEL.name: m.MODEL for m in (lambert, phong, blinn_phong, torrance_sparrow, ggx, gltf)}
 )
 """Registered models in order of evaluation cost (lambert < phong < blinn-phong <
-torrance-sparrow < ggx)."""
+torrance-sparrow < ggx < gltf)."""
 
 
 def get_model(name: str | BRDFModel) -> BRDFModel:

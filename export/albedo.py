@@ -40,7 +40,13 @@ def _specular(model, params: Mapping[str, np.ndarray], wi: np.ndarray, wo: np.nd
         p = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in params.items()}
         value = np.asarray(model.eval(p, jnp.asarray(wi), jnp.asarray(wo)), dtype=np.float64)
     above = (wi[..., 2] > 0) & (wo[..., 2] > 0)
-    return np.where(above[..., None], value - params["kd"] / np.pi, 0.0)
+    return np.where(above[..., None], value - _kd(params) / np.pi, 0.0)
+
+
+def _kd(params: Mapping[str, np.ndarray]) -> np.ndarray:
+    """The closed-form diffuse albedo kd (0 for a model without one, glTF: its whole f_r is
+    integrated by the quadrature, whose panels reach the horizon)."""
+    return np.asarray(params["kd"]) if "kd" in params else np.zeros(3)
 
 
 def _lobe_half_width(model, params) -> float:
@@ -89,7 +95,7 @@ def directional_albedo(
     wi = sa * (cp * t + sp * b) + ca * mirror[:, None, :]  # (K, N, 3)
     f = _specular(model, p, wi, np.broadcast_to(wo[:, None, :], wi.shape))
     lit = np.maximum(wi[..., 2], 0.0) * weight[None, :]
-    return p["kd"][None, :] + np.einsum("knc,kn->kc", f, lit)
+    return _kd(p)[None, :] + np.einsum("knc,kn->kc", f, lit)
 
 
 def albedo_table(model_name: str, params: Mapping[str, object]) -> np.ndarray:

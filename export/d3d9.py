@@ -151,7 +151,7 @@ def fit_fixed_function(
     terms = _terms(view, d3d_lights)
     ambient = np.broadcast_to(ga, terms.diffuse.shape)
     pixels = int(view.mask.size)
-    if "ks" not in p:
+    if set(p) == {"kd"}:  # Lambert
         mat = material(p["kd"], (0.0, 0.0, 0.0), 1.0)
         approx = p["kd"] * terms.diffuse + p["kd"] * ambient
         rel, psnr = _errors(target, approx, pixels)

@@ -116,6 +116,18 @@ SNIPPETS: Mapping[str, str] = MappingProxyType(
     vec3 f = ${f0} + (vec3(1.0, 1.0, 1.0) - ${f0}) * brdf_schlick(wi, wo);
     return ${kd} / BRDF_PI + ${ks} * f * lobe;
 """,
+        "gltf": _HORIZON
+        + """\
+    // glTF 2.0 Appendix B: mix(fresnel_mix(1.5, base / pi, V D), conductor_fresnel(base, V D),
+    // metallic) with alpha = roughness^2 (floored at 1e-4, as the toolkit's model).
+    float specular = brdf_ggx(wi, wo, max(${roughness} * ${roughness}, 1e-4));
+    float w = brdf_schlick(wi, wo);
+    float fresnel_d = 0.04 + 0.96 * w;
+    vec3 dielectric = (1.0 - fresnel_d) * ${base_color} / BRDF_PI
+        + vec3(fresnel_d * specular, fresnel_d * specular, fresnel_d * specular);
+    vec3 metal = (${base_color} + (vec3(1.0, 1.0, 1.0) - ${base_color}) * w) * specular;
+    return (1.0 - ${metallic}) * dielectric + ${metallic} * metal;
+""",
     }
 )
 """Registry model name -> GLSL body of ``brdf(wi, wo)`` with ``${parameter}`` placeholders."""

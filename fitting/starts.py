@@ -26,6 +26,9 @@ import numpy as np
 from brdf import BRDFModel
 
 _SMALL_ALBEDO = 1e-3
+GGX_MODELS = ("ggx", "gltf")
+ALPHA_SQUARED = ("gltf",)
+"""Models whose `roughness` is sqrt(alpha) (glTF's perceptual roughness)."""
 INIT_SAMPLES = 65536
 """At most about this many samples (a regular subsample) enter the start."""
 
@@ -94,19 +97,22 @@ def initial_params(
         norm = (n + 2.0) / (2.0 * np.pi) if model.name == "phong" else (n + 8.0) / (8.0 * np.pi)
     if "roughness" in names:
         # Near its peak log D falls as -tan^2 / m^2 (Beckmann) or -2 tan^2 / alpha^2 (GGX).
-        width = 2.0 if model.name == "ggx" else 1.0
+        width = 2.0 if model.name in GGX_MODELS else 1.0
         m = (
             float(np.clip(np.sqrt(width / slope), 0.005, 0.95))
             if np.isfinite(slope) and slope > 0
             else 0.3
         )
-        params["roughness"] = np.asarray(m)
+        params["roughness"] = np.asarray(np.sqrt(m) if model.name in ALPHA_SQUARED else m)
         norm = 1.0 / (4.0 * np.pi * m * m)
     if "f0" in names:
         params["f0"] = np.full(model.parameter("f0").shape, 0.5)
     if "ks" in names:
         ks = peak_rgb / norm if peak > 0 else np.zeros(3)
         params["ks"] = np.maximum(ks, _SMALL_ALBEDO)
+    if "base_color" in names:  # glTF: a dielectric start, base colour from the diffuse level
+        params["base_color"] = np.clip(np.pi * diffuse / (1.0 - 0.04), 0.02, 1.0)
+        params["metallic"] = np.asarray(0.5)
     for p in model.parameters:  # any other parameter: its documented default
         params.setdefault(p.name, np.full(p.shape, p.default))
     return params

@@ -64,7 +64,9 @@ def transform_for(parameter: Parameter) -> Transform:
     lower, upper = float(parameter.lower), float(parameter.upper)
     if math.isinf(upper):
         return Transform(parameter.name, "softplus", lower, upper)
-    if parameter.lower_open:
+    if parameter.fit_lower is not None:
+        lower = float(parameter.fit_lower)
+    elif parameter.lower_open:
         lower = max(lower, MIN_OPEN_LOWER * (upper - lower))
     if lower > 0 and upper / lower > 1e3:
         return Transform(parameter.name, "log-sine", lower, upper)

@@ -112,3 +112,46 @@ def ggx_albedo(mi, p):
     """mean(ks) times the cosine-weighted hemispherical mean of Schlick's F."""
     f0 = p["f0"]
     return _mean(p["ks"]) * _mean(f0 + (1.0 - f0) * SCHLICK_MEAN)
+
+
+_DIELECTRIC_F0 = 0.04
+
+
+def gltf_f_r(mi, p, wi, wo):
+    """glTF 2.0 metallic-roughness (`brdf.gltf`): mix(fresnel_mix, conductor_fresnel, m)."""
+    import drjit as dr
+
+    geometry = half_geometry(dr, wi, wo)
+    rough = p["roughness"]
+    specular = ggx_lobe(dr, geometry, dr.maximum(rough * rough, 1e-4))
+    w = schlick_weight(dr, geometry)
+    c, m = p["base_color"], p["metallic"]
+    fresnel_d = _DIELECTRIC_F0 + (1.0 - _DIELECTRIC_F0) * w
+    dielectric = (1.0 - fresnel_d) * c * _INV_PI + fresnel_d * specular
+    metal = (c + (1.0 - c) * w) * specular
+    return (1.0 - m) * dielectric + m * metal
+
+
+def gltf_alpha(p):
+    import drjit as dr
+
+    return dr.maximum(p["roughness"] * p["roughness"], 1e-4)
+
+
+def gltf_sample(mi, p, wi, u2):
+    return ggx_half_sample(mi, gltf_alpha(p), wi, u2)
+
+
+def gltf_pdf(mi, p, wi, wo):
+    return ggx_half_pdf(mi, gltf_alpha(p), wi, wo)
+
+
+def gltf_albedo(mi, p):
+    """Lobe weight of the sampling mixture: the mean Fresnel of both layers."""
+    c, m = p["base_color"], p["metallic"]
+    dielectric = _DIELECTRIC_F0 + (1.0 - _DIELECTRIC_F0) * SCHLICK_MEAN
+    return (1.0 - m) * dielectric + m * _mean(c + (1.0 - c) * SCHLICK_MEAN)
+
+
+def gltf_diffuse_albedo(mi, p):
+    return (1.0 - p["metallic"]) * _mean(p["base_color"]) * (1.0 - _DIELECTRIC_F0)

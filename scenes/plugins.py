@@ -257,6 +257,8 @@ class DrJitTwin:
     lobe_sample: Callable | None = None
     lobe_pdf: Callable | None = None
     lobe_albedo: Callable | None = None
+    diffuse_albedo: Callable | None = None
+    """Mean diffuse albedo for the sampling mixture (default: mean(kd))."""
 
 
 TWINS: Mapping[str, DrJitTwin] = {
@@ -268,6 +270,13 @@ TWINS: Mapping[str, DrJitTwin] = {
     ),
     "ggx": DrJitTwin(
         ggx_twins.ggx_f_r, ggx_twins.ggx_sample, ggx_twins.ggx_pdf, ggx_twins.ggx_albedo
+    ),
+    "gltf": DrJitTwin(
+        ggx_twins.gltf_f_r,
+        ggx_twins.gltf_sample,
+        ggx_twins.gltf_pdf,
+        ggx_twins.gltf_albedo,
+        ggx_twins.gltf_diffuse_albedo,
     ),
 }
 """Registry model name -> Dr.Jit twin. `register_plugins` fails on a model missing here."""
@@ -342,7 +351,11 @@ def _plugin_classes():
             if self.twin.lobe_sample is None:
                 return mi.Float(0.0)
             a_s = self.twin.lobe_albedo(mi, self.params)
-            total = _mean(dr, self.params["kd"]) + a_s
+            if self.twin.diffuse_albedo is not None:
+                a_d = self.twin.diffuse_albedo(mi, self.params)
+            else:
+                a_d = _mean(dr, self.params["kd"])
+            total = a_d + a_s
             return dr.select(total > 0, a_s / dr.select(total > 0, total, 1.0), 0.0)
 
         def _pdf(self, wi, wo, p_lobe):

@@ -105,6 +105,9 @@ LOBE_SWEEP = {
         {"roughness": a, "f0": f0}
         for a, f0 in itertools.product((0.05, 0.3, 1.0), ((0.04, 0.5, 1.0), (1.0, 1.0, 1.0)))
     ],
+    "gltf": [
+        {"base_color": (1.0, 1.0, 1.0), "metallic": 1.0, "roughness": r} for r in (0.22, 0.55, 1.0)
+    ],
 }
 
 
@@ -113,7 +116,7 @@ def test_model_directional_albedo_at_most_one(name):
     """Over the documented energy-conserving range (kd + bound * ks <= 1), albedo <= 1."""
     model = MODELS[name]
     bound = model.specular_albedo_bound
-    colour = {"kd": np.array([1.0, 0.4, 0.0])}
+    colour = {"kd": np.array([1.0, 0.4, 0.0])} if "kd" in model.parameter_names else {}
     if "ks" in model.parameter_names:
         colour["ks"] = (1.0 - colour["kd"]) / bound
     for lobe in LOBE_SWEEP[name]:
@@ -126,12 +129,25 @@ def test_model_directional_albedo_at_most_one(name):
         np.testing.assert_allclose(directional_albedo(model, colour, 0.3), colour["kd"], atol=1e-4)
 
 
+def test_gltf_dielectric_gains_energy_at_grazing_as_the_specification_writes_it():
+    """fresnel_mix weights the diffuse by 1 - F(V.H) of each outgoing direction, not by what
+    the specular layer reflects: a white dielectric reflects more than it receives at grazing
+    incidence (the specification's formula; metallic = 1 stays <= 1, tested above)."""
+    model = MODELS["gltf"]
+    params = {"base_color": np.ones(3), "metallic": np.asarray(0.0), "roughness": np.asarray(0.22)}
+    assert not model.is_physically_plausible(params)
+    assert np.all(directional_albedo(model, params, 0.0) <= 1.0)
+    assert np.all(directional_albedo(model, params, np.radians(89.0)) > 1.3)
+
+
 EXTREMES = {
     "kd": [0.0, 1.0],
     "ks": [0.0, 1.0],
     "exponent": [1.0, 1e3, 1e6],
     "roughness": [1e-4, 0.05, 1.0],
     "f0": [0.0, 1.0],
+    "base_color": [0.0, 1.0],
+    "metallic": [0.0, 1.0],
 }
 
 
@@ -251,19 +267,21 @@ def test_model_validate_rejects_impossible_parameters(name):
     model = MODELS[name]
     good = model.default_params()
     assert set(model.validate(good)) == set(model.parameter_names)
-    bad_values = {"kd": -0.1, "ks": np.nan, "exponent": 0.5, "roughness": 0.0, "f0": 1.5}
+    bad_values = {"kd": -0.1, "ks": np.nan, "exponent": 0.5, "roughness": 0.0, "f0": 1.5,
+                  "base_color": 1.5, "metallic": -0.1}  # fmt: skip
     for p in model.parameters:
         with pytest.raises(InvalidParameterError, match=p.name):
-            model.validate({**good, p.name: bad_values[p.name]})
+            closed = p.name == "roughness" and not p.lower_open  # glTF: roughness 0 is valid
+            model.validate({**good, p.name: -0.1 if closed else bad_values[p.name]})
     with pytest.raises(InvalidParameterError, match="missing"):
-        model.validate({k: v for k, v in good.items() if k != "kd"})
+        model.validate({k: v for k, v in good.items() if k != model.parameter_names[0]})
     with pytest.raises(InvalidParameterError, match="no parameter"):
         model.validate({**good, "sheen": 1.0})
 
 
 def test_registry_names_and_errors():
     assert MODEL_NAMES[:4] == ["lambert", "phong", "blinn-phong", "torrance-sparrow"]
-    assert "ggx" in MODEL_NAMES
+    assert {"ggx", "gltf"} <= set(MODEL_NAMES)
     assert [m.name for m in parse_model_list("phong, torrance-sparrow")] == [
         "phong",
         "torrance-sparrow",

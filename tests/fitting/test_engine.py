@@ -33,6 +33,7 @@ TRUTH = {
         "roughness": 0.15,
         "f0": (0.9, 0.5, 0.1),
     },
+    "gltf": {"base_color": (0.9, 0.6, 0.3), "metallic": 0.3, "roughness": 0.4},
 }
 
 
@@ -61,7 +62,12 @@ def close(result, truth, rtol):
         np.testing.assert_allclose(result.params[k], v, rtol=rtol, atol=rtol * 1e-2, err_msg=k)
 
 
-@pytest.mark.parametrize("name", list(MODELS))
+def test_models_without_separable_form_are_the_gltf_ones():
+    """Those are fitted by the joint search through `model.eval` (no projection)."""
+    assert set(MODELS) - set(SEPARABLE_FORMS) == {"gltf"}
+
+
+@pytest.mark.parametrize("name", list(SEPARABLE_FORMS))
 def test_separable_form_matches_model_eval(name):
     rng = np.random.default_rng(3)
     wi, wo = _directions(rng, 500), _directions(rng, 500)
@@ -87,7 +93,8 @@ def test_transforms_round_trip_and_respect_ranges(name):
     with jax.enable_x64(True):
         for pname, tr in model_transforms(model).items():
             p = model.parameter(pname)
-            values = np.array([max(p.lower, 1e-6) + 1e-3, p.default, min(p.upper, 1e5) * 0.999])
+            lowest = max(p.lower if p.fit_lower is None else p.fit_lower, 1e-6)
+            values = np.array([lowest + 1e-3, p.default, min(p.upper, 1e5) * 0.999])
             back = np.asarray(tr.to_physical(jnp.asarray(tr.to_unconstrained(values))))
             np.testing.assert_allclose(back, values, rtol=1e-8)
             extreme = np.asarray(tr.to_physical(jnp.array([-50.0, 0.0, 50.0])))

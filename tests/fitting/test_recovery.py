@@ -41,6 +41,11 @@ CASES = {
         {"kd": (0.1, 0.1, 0.1), "ks": (0.9, 0.8, 0.7), "roughness": 1e-3, "f0": (1.0, 0.8, 0.3)},
         {"kd": (0.9, 0.6, 0.3), "ks": (0.5, 0.5, 0.5), "roughness": 0.2, "f0": (0.04, 0.04, 0.04)},
     ],
+    "gltf": [
+        {"base_color": (0.9, 0.6, 0.3), "metallic": 0.0, "roughness": 0.4},
+        {"base_color": (1.0, 0.8, 0.4), "metallic": 1.0, "roughness": 0.22},
+        {"base_color": (0.5, 0.4, 0.3), "metallic": 0.5, "roughness": 0.7},
+    ],
 }
 PARAMS = [(name, i) for name, cases in CASES.items() for i in range(len(cases))]
 
