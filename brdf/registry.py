@@ -8,15 +8,18 @@ from __future__ import annotations
 from collections.abc import Mapping
 from types import MappingProxyType
 
-from . import blinn_phong, ggx, gltf, lambert, phong, torrance_sparrow
+from . import blinn_phong, ggx, ggx_two_lobe, gltf, lambert, phong, torrance_sparrow
 from ._model import BRDFModel
 from .errors import UnknownNameError
 
 MODELS: Mapping[str, BRDFModel] = MappingProxyType(
-    {m.MODEL.name: m.MODEL for m in (lambert, phong, blinn_phong, torrance_sparrow, ggx, gltf)}
+    {
+        m.MODEL.name: m.MODEL
+        for m in (lambert, phong, blinn_phong, torrance_sparrow, ggx, gltf, ggx_two_lobe)
+    }
 )
 """Registered models in order of evaluation cost (lambert < phong < blinn-phong <
-torrance-sparrow < ggx < gltf)."""
+torrance-sparrow < ggx < gltf < ggx-two-lobe)."""
 
 
 def get_model(name: str | BRDFModel) -> BRDFModel:

@@ -128,6 +128,14 @@ SNIPPETS: Mapping[str, str] = MappingProxyType(
     vec3 metal = (${base_color} + (vec3(1.0, 1.0, 1.0) - ${base_color}) * w) * specular;
     return (1.0 - ${metallic}) * dielectric + ${metallic} * metal;
 """,
+        "ggx-two-lobe": _HORIZON
+        + """\
+    float w = brdf_schlick(wi, wo);
+    vec3 f = ${f0} + (vec3(1.0, 1.0, 1.0) - ${f0}) * w;
+    vec3 base = ${ks} * f * brdf_ggx(wi, wo, ${roughness});
+    float coat = ${coat} * (0.04 + 0.96 * w) * brdf_ggx(wi, wo, ${coat_roughness});
+    return ${kd} / BRDF_PI + base + vec3(coat, coat, coat);
+""",
     }
 )
 """Registry model name -> GLSL body of ``brdf(wi, wo)`` with ``${parameter}`` placeholders."""

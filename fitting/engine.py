@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -38,7 +38,7 @@ from .problem import Problem
 from .result import FitResult, SolveOutcome, fit_status, public_value
 from .separable import SEPARABLE_FORMS
 from .solve import run_compiled, solve_outcome
-from .starts import initial_params, random_start
+from .starts import initial_params, random_start, two_lobe_starts
 from .transforms import model_transforms
 
 AGREEMENT_RTOL = 1e-4
@@ -99,7 +99,11 @@ def _starts(model: BRDFModel, rows: FitRows, first: Problem, options: FitOptions
         return [base]
     rng = np.random.default_rng(options.seed)
     names = model.parameter_names
-    return [base] + [random_start(model, names, base, rng) for _ in range(options.restarts)]
+    seeded = [random_start(model, names, base, rng) for _ in range(options.restarts)]
+    if model.name == "ggx-two-lobe":  # from the one-lobe fit (variable projection, fast)
+        one = _fit_rows(get_model("ggx"), rows, replace(options, metric="ngan"), "", {}, 0.0)
+        return [*two_lobe_starts(one.params), base, *seeded]
+    return [base, *seeded]
 
 
 def _run_start(start: Mapping, stages, arrays_per_stage, dtype, runner: _Runner) -> _StartRun:

@@ -26,7 +26,7 @@ import numpy as np
 from brdf import BRDFModel
 
 _SMALL_ALBEDO = 1e-3
-GGX_MODELS = ("ggx", "gltf")
+GGX_MODELS = ("ggx", "gltf", "ggx-two-lobe")
 ALPHA_SQUARED = ("gltf",)
 """Models whose `roughness` is sqrt(alpha) (glTF's perceptual roughness)."""
 INIT_SAMPLES = 65536
@@ -116,6 +116,19 @@ def initial_params(
     for p in model.parameters:  # any other parameter: its documented default
         params.setdefault(p.name, np.full(p.shape, p.default))
     return params
+
+
+def two_lobe_starts(one_lobe: Mapping) -> list[dict[str, np.ndarray]]:
+    """Starts of `ggx-two-lobe` from a one-lobe `ggx` fit: a sharp coat over that lobe, and
+    that lobe as the coat over a wider base."""
+    p = {k: np.asarray(v, dtype=np.float64) for k, v in one_lobe.items()}
+    ks, alpha = np.maximum(p["ks"], _SMALL_ALBEDO), float(p["roughness"])
+    sharp_coat = {**p, "ks": ks, "coat": np.asarray(0.05 * float(np.mean(ks)) + _SMALL_ALBEDO),
+                  "coat_roughness": np.asarray(max(alpha / 4.0, 1e-3))}  # fmt: skip
+    wide_base = {**p, "ks": 0.5 * ks, "roughness": np.asarray(min(3.0 * alpha, 0.9)),
+                 "coat": np.asarray(0.5 * float(np.mean(ks))),
+                 "coat_roughness": np.asarray(alpha)}  # fmt: skip
+    return [sharp_coat, wide_base]
 
 
 def random_start(

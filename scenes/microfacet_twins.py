@@ -155,3 +155,47 @@ def gltf_albedo(mi, p):
 
 def gltf_diffuse_albedo(mi, p):
     return (1.0 - p["metallic"]) * _mean(p["base_color"]) * (1.0 - _DIELECTRIC_F0)
+
+
+def two_lobe_f_r(mi, p, wi, wo):
+    """`brdf.ggx_two_lobe`: GGX plus a grey coat lobe with Schlick F0 0.04."""
+    import drjit as dr
+
+    geometry = half_geometry(dr, wi, wo)
+    w = schlick_weight(dr, geometry)
+    coat = p["coat"] * (_DIELECTRIC_F0 + (1.0 - _DIELECTRIC_F0) * w)
+    return ggx_f_r(mi, p, wi, wo) + coat * ggx_lobe(dr, geometry, p["coat_roughness"])
+
+
+def _coat_albedo(p):
+    return p["coat"] * (_DIELECTRIC_F0 + (1.0 - _DIELECTRIC_F0) * SCHLICK_MEAN)
+
+
+def _base_share(mi, p):
+    """Probability of the base lobe among the two (by their mean Fresnel albedos)."""
+    import drjit as dr
+
+    a_base, a_coat = ggx_albedo(mi, p), _coat_albedo(p)
+    total = a_base + a_coat
+    return dr.select(total > 0, a_base / dr.select(total > 0, total, 1.0), 1.0)
+
+
+def two_lobe_sample(mi, p, wi, u2):
+    """The base or the coat lobe, chosen with u2.x (rescaled to [0, 1) for the lobe)."""
+    import drjit as dr
+
+    t = _base_share(mi, p)
+    base = u2.x < t
+    u = dr.select(base, u2.x / dr.maximum(t, 1e-30), (u2.x - t) / dr.maximum(1.0 - t, 1e-30))
+    alpha = dr.select(base, p["roughness"], p["coat_roughness"])
+    return ggx_half_sample(mi, alpha, wi, mi.Point2f(dr.clip(u, 0.0, 1.0 - 1e-7), u2.y))
+
+
+def two_lobe_pdf(mi, p, wi, wo):
+    t = _base_share(mi, p)
+    base = ggx_half_pdf(mi, p["roughness"], wi, wo)
+    return t * base + (1.0 - t) * ggx_half_pdf(mi, p["coat_roughness"], wi, wo)
+
+
+def two_lobe_albedo(mi, p):
+    return ggx_albedo(mi, p) + _coat_albedo(p)

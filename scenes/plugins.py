@@ -278,6 +278,12 @@ TWINS: Mapping[str, DrJitTwin] = {
         ggx_twins.gltf_albedo,
         ggx_twins.gltf_diffuse_albedo,
     ),
+    "ggx-two-lobe": DrJitTwin(
+        ggx_twins.two_lobe_f_r,
+        ggx_twins.two_lobe_sample,
+        ggx_twins.two_lobe_pdf,
+        ggx_twins.two_lobe_albedo,
+    ),
 }
 """Registry model name -> Dr.Jit twin. `register_plugins` fails on a model missing here."""
 

@@ -108,7 +108,12 @@ LOBE_SWEEP = {
     "gltf": [
         {"base_color": (1.0, 1.0, 1.0), "metallic": 1.0, "roughness": r} for r in (0.22, 0.55, 1.0)
     ],
-}
+    "ggx-two-lobe": [
+        {"kd": (0.6, 0.3, 0.0), "ks": (0.1, 0.4, 0.7), "roughness": a, "f0": (0.04, 0.5, 1.0),
+         "coat": 0.3, "coat_roughness": c}
+        for a, c in itertools.product((0.1, 0.5), (0.05, 0.3))
+    ],
+}  # fmt: skip
 
 
 @pytest.mark.parametrize("name", MODEL_NAMES)
@@ -148,6 +153,8 @@ EXTREMES = {
     "f0": [0.0, 1.0],
     "base_color": [0.0, 1.0],
     "metallic": [0.0, 1.0],
+    "coat": [0.0, 1.0],
+    "coat_roughness": [1e-4, 0.05, 1.0],
 }
 
 
@@ -268,7 +275,8 @@ def test_model_validate_rejects_impossible_parameters(name):
     good = model.default_params()
     assert set(model.validate(good)) == set(model.parameter_names)
     bad_values = {"kd": -0.1, "ks": np.nan, "exponent": 0.5, "roughness": 0.0, "f0": 1.5,
-                  "base_color": 1.5, "metallic": -0.1}  # fmt: skip
+                  "base_color": 1.5, "metallic": -0.1, "coat": -0.1,
+                  "coat_roughness": 0.0}  # fmt: skip
     for p in model.parameters:
         with pytest.raises(InvalidParameterError, match=p.name):
             closed = p.name == "roughness" and not p.lower_open  # glTF: roughness 0 is valid
@@ -281,7 +289,7 @@ def test_model_validate_rejects_impossible_parameters(name):
 
 def test_registry_names_and_errors():
     assert MODEL_NAMES[:4] == ["lambert", "phong", "blinn-phong", "torrance-sparrow"]
-    assert {"ggx", "gltf"} <= set(MODEL_NAMES)
+    assert {"ggx", "gltf", "ggx-two-lobe"} <= set(MODEL_NAMES)
     assert [m.name for m in parse_model_list("phong, torrance-sparrow")] == [
         "phong",
         "torrance-sparrow",

@@ -34,6 +34,14 @@ TRUTH = {
         "f0": (0.9, 0.5, 0.1),
     },
     "gltf": {"base_color": (0.9, 0.6, 0.3), "metallic": 0.3, "roughness": 0.4},
+    "ggx-two-lobe": {
+        "kd": (0.5, 0.3, 0.2),
+        "ks": (0.2, 0.3, 0.4),
+        "roughness": 0.3,
+        "f0": (0.9, 0.5, 0.1),
+        "coat": 0.1,
+        "coat_roughness": 0.05,
+    },
 }
 
 
@@ -62,9 +70,9 @@ def close(result, truth, rtol):
         np.testing.assert_allclose(result.params[k], v, rtol=rtol, atol=rtol * 1e-2, err_msg=k)
 
 
-def test_models_without_separable_form_are_the_gltf_ones():
+def test_models_without_separable_form_are_known():
     """Those are fitted by the joint search through `model.eval` (no projection)."""
-    assert set(MODELS) - set(SEPARABLE_FORMS) == {"gltf"}
+    assert set(MODELS) - set(SEPARABLE_FORMS) == {"gltf", "ggx-two-lobe"}
 
 
 @pytest.mark.parametrize("name", list(SEPARABLE_FORMS))
@@ -107,7 +115,8 @@ def test_fit_recovers_scattered_samples(name):
     assert result.status == "converged", result.message
     close(result, TRUTH[name], 1e-5)
     assert result.loss < 1e-12 and result.rmse < 1e-6 and result.relative_error < 1e-5
-    assert result.restarts == 1 + 2 or name == "lambert"
+    extra = 2 if name == "ggx-two-lobe" else 0  # its two starts from the one-lobe ggx fit
+    assert result.restarts == 1 + 2 + extra or name == "lambert"
     assert result.restarts_agreed >= 1
 
 

@@ -1,9 +1,9 @@
 """Parameter recovery: data made from each model, through the MERL writer and reader.
 
 Default fit (ngan metric, 80 degree grazing cut-off, data-driven start + 2 seeded
-restarts), every 3rd MERL cell per axis. Tolerances: noiseless 0.5 %, 2 % multiplicative
-noise 3 %, relative; a parameter whose true value is 0 (kd = 0) is checked absolutely
-(|estimate| <= 0.005 noiseless, <= 0.03 noisy, in albedo units).
+restarts; ggx-two-lobe also from its one-lobe ggx fit), every 3rd MERL cell per axis.
+Tolerances: noiseless 0.5 %, 2 % multiplicative noise 3 %, relative; a parameter whose true
+value is 0 (kd = 0) is checked absolutely (|estimate| <= 0.005 noiseless, <= 0.03 noisy, in albedo units).
 """
 
 from __future__ import annotations
@@ -46,7 +46,11 @@ CASES = {
         {"base_color": (1.0, 0.8, 0.4), "metallic": 1.0, "roughness": 0.22},
         {"base_color": (0.5, 0.4, 0.3), "metallic": 0.5, "roughness": 0.7},
     ],
-}
+    "ggx-two-lobe": [
+        {"kd": (0.05, 0.04, 0.02), "ks": (0.6, 0.4, 0.2), "roughness": 0.3, "f0": (1.0, 0.7, 0.3),
+         "coat": 0.2, "coat_roughness": 0.03},
+    ],
+}  # fmt: skip
 PARAMS = [(name, i) for name, cases in CASES.items() for i in range(len(cases))]
 
 

@@ -27,7 +27,9 @@ PARAMS = {
     "torrance-sparrow": {"kd": [0.2, 0.2, 0.3], "ks": [0.8, 0.7, 0.6], "roughness": 0.3, "f0": 0.5},
     "ggx": {"kd": [0.2, 0.2, 0.3], "ks": [0.8, 0.7, 0.6], "roughness": 0.3, "f0": [0.9, 0.5, 0.1]},
     "gltf": {"base_color": [0.9, 0.6, 0.3], "metallic": 0.4, "roughness": 0.5},
-}
+    "ggx-two-lobe": {"kd": [0.2, 0.2, 0.3], "ks": [0.5, 0.4, 0.3], "roughness": 0.4,
+                     "f0": [0.9, 0.5, 0.1], "coat": 0.3, "coat_roughness": 0.1},
+}  # fmt: skip
 
 
 @pytest.fixture(scope="module")
