@@ -4,18 +4,19 @@ from __future__ import annotations
 
 import argparse
 
-FORMAT_NAMES = ("glsl", "hlsl", "brdf-explorer", "d3d9", "mitsuba")
+FORMAT_NAMES = ("glsl", "hlsl", "brdf-explorer", "d3d9", "mitsuba", "gltf")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "export",
-        help="write fitted materials as GLSL / HLSL / BRDF Explorer / D3D9 / Mitsuba XML",
+        help="write fitted materials as GLSL / HLSL / BRDF Explorer / D3D9 / Mitsuba XML / glTF",
         description="For every (material, model) record of PARAMS.json (or those chosen by "
         "--material / --model), write DIR/<material>.<model>.<suffix>: glsl (.brdf.glsl include, "
         ".vert/.frag per pixel, .gouraud.vert/.frag), hlsl (.brdf.hlsl, .hlsl with VSMain/PSMain), "
         "brdf-explorer (.brdf), d3d9 (.d3d9.json: D3DMATERIAL9, the scene's D3DLIGHT9, render "
-        "states, and the in-scene error of the fixed-function approximation), mitsuba (.xml).",
+        "states, and the in-scene error of the fixed-function approximation), mitsuba (.xml), "
+        "gltf (.gltf: a glTF 2.0 asset with the material on a UV sphere; gltf records only).",
     )
     parser.add_argument("params", metavar="PARAMS_JSON", help="params.json of a fit")
     parser.add_argument("--format", required=True, choices=FORMAT_NAMES)

@@ -37,6 +37,8 @@ class ExportFormat:
     suffixes: tuple[str, ...]
     description: str
     write: Callable = field(repr=False)
+    models: tuple[str, ...] | None = None
+    """The models whose records the format takes (None: every model)."""
 
 
 @dataclass(frozen=True)
@@ -73,6 +75,12 @@ def _mitsuba(record, out_dir, stem, options):
     return write_mitsuba(record, out_dir, stem), {}
 
 
+def _gltf(record, out_dir, stem, options):
+    from .gltf_asset import write_gltf
+
+    return write_gltf(record, out_dir, stem), {}
+
+
 def _d3d9(record, out_dir, stem, options):
     from .d3d9 import write_d3d9
 
@@ -106,6 +114,13 @@ FORMATS: Mapping[str, ExportFormat] = MappingProxyType(
                 _d3d9,
             ),
             ExportFormat("mitsuba", (".xml",), "Mitsuba 3 <bsdf> element", _mitsuba),
+            ExportFormat(
+                "gltf",
+                (".gltf",),
+                "glTF 2.0 asset: the material on a UV sphere",
+                _gltf,
+                models=("gltf",),
+            ),
         )
     }
 )
@@ -158,9 +173,16 @@ def export_records(
     stems = []
     for r in records:
         try:
-            get_model(r["model"]).validate(r["params"])
+            model = get_model(r["model"])
+            model.validate(r["params"])
         except KeyError as exc:
             raise DataFormatError(f"params record has no {exc}") from None
+        if export_format.models is not None and model.name not in export_format.models:
+            raise InvalidParameterError(
+                f"the {fmt} export takes records of {', '.join(export_format.models)} only; "
+                f"{r.get('material')}/{model.name} is not one (fit with --models "
+                f"{','.join(export_format.models)}, or select records with --model)"
+            )
         stems.append(f"{safe_name(r.get('material', 'material'))}.{safe_name(r['model'])}")
     if len(set(stems)) != len(stems):
         raise DataFormatError("several records share a (material, model): select one with --model")

@@ -57,9 +57,11 @@ def test_every_registry_model_has_one_snippet():
 
 @pytest.mark.parametrize("fmt", list(FORMATS))
 def test_export_writes_each_suffix_per_record(tmp_path, fmt):
-    results = export_records(RECORDS, fmt, tmp_path, options=SCENE)
-    assert [(r.material, r.model) for r in results] == [("paint", m) for m in MODELS]
-    expected = {f"paint.{m}{s}" for m in MODELS for s in FORMATS[fmt].suffixes}
+    models = [m for m in MODELS if FORMATS[fmt].models is None or m in FORMATS[fmt].models]
+    records = [r for r in RECORDS if r["model"] in models]
+    results = export_records(records, fmt, tmp_path, options=SCENE)
+    assert [(r.material, r.model) for r in results] == [("paint", m) for m in models]
+    expected = {f"paint.{m}{s}" for m in models for s in FORMATS[fmt].suffixes}
     assert {p.name for p in tmp_path.iterdir()} == expected
     assert all(p.stat().st_size > 100 for p in tmp_path.iterdir())
 

@@ -1,0 +1,69 @@
+"""The glTF 2.0 export: the fitted material on a UV sphere, accepted by the Khronos validator."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from brdf import InvalidParameterError
+from export import export_records
+from export.gltf_asset import uv_sphere
+
+ROOT = Path(__file__).resolve().parents[2]
+VALIDATOR = ROOT / "node_modules" / "gltf-validator"
+RECORD = {
+    "material": "gold",
+    "model": "gltf",
+    "params": {"base_color": [0.96, 0.8, 0.34], "metallic": 1.0, "roughness": 0.22},
+}
+
+
+def test_gltf_export_writes_the_material_factors(tmp_path):
+    (result,) = export_records([RECORD], "gltf", tmp_path)
+    assert [p.name for p in result.paths] == ["gold.gltf.gltf"]
+    document = json.loads(result.paths[0].read_text())
+    assert document["asset"]["version"] == "2.0"
+    pbr = document["materials"][0]["pbrMetallicRoughness"]
+    assert pbr == {"baseColorFactor": [0.96, 0.8, 0.34, 1.0], "metallicFactor": 1.0,
+                   "roughnessFactor": 0.22}  # fmt: skip
+
+
+def test_gltf_export_refuses_other_models_naming_models_gltf(tmp_path):
+    record = {"material": "gold", "model": "ggx", "params": {"kd": 0.1, "ks": 0.5,
+              "roughness": 0.05, "f0": [1.0, 0.8, 0.3]}}  # fmt: skip
+    with pytest.raises(InvalidParameterError, match="--models gltf") as caught:
+        export_records([RECORD, record], "gltf", tmp_path)
+    assert "\n" not in str(caught.value)
+    assert not list(tmp_path.iterdir())  # refused before the first file
+
+
+def test_uv_sphere_is_closed_and_outward():
+    positions, normals, indices = uv_sphere(8, 16)
+    np.testing.assert_allclose(np.linalg.norm(positions, axis=1), 1.0, rtol=1e-6)
+    tri = positions[indices.reshape(-1, 3).astype(int)]
+    outward = np.einsum("ij,ij->i", np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]),
+                        tri.mean(axis=1))  # fmt: skip
+    assert np.all(outward > 0)
+
+
+def test_gltf_export_passes_the_khronos_validator(tmp_path):
+    """Needs node and `npm ci --prefix <repository>` (package.json pins gltf-validator); it
+    fails, it does not skip, when they are missing."""
+    node = shutil.which("node")
+    assert node and VALIDATOR.is_dir(), (
+        "the Khronos glTF-Validator is missing: run `npm ci --prefix .` (Debian: apt-get install "
+        "nodejs npm) in the repository"
+    )
+    (result,) = export_records([RECORD], "gltf", tmp_path)
+    run = subprocess.run(
+        [node, str(ROOT / "scripts" / "validate_gltf.js"), str(result.paths[0])],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    report = json.loads(run.stdout.splitlines()[0])
+    assert run.returncode == 0 and report["numErrors"] == 0, run.stdout + run.stderr
+    assert report["numWarnings"] == 0, report["messages"]
