@@ -8,7 +8,8 @@ From the fitted samples alone (no randomness):
    specular peak (smallest theta_h) -> peak height P;
 3. width: a weighted straight-line fit of log e against the lobe's own coordinate, over
    the samples where e > P/20 -- log(n.h) (Blinn-Phong) or log(r.wo) (Phong), slope =
-   exponent; -tan^2(theta_h) (Torrance-Sparrow), slope = 1/roughness^2;
+   exponent; -tan^2(theta_h) (Torrance-Sparrow, GGX), slope = 1/roughness^2 (GGX:
+   2/alpha^2);
 4. ks from P and the lobe's peak value at that shape.
 Values are clipped into safe ranges; a flat (lobe-free) data set gets a broad lobe and a
 small ks. Data sets larger than INIT_SAMPLES are read through a regular subsample (every
@@ -25,6 +26,9 @@ import numpy as np
 from brdf import BRDFModel
 
 _SMALL_ALBEDO = 1e-3
+GGX_MODELS = ("ggx", "gltf", "ggx-two-lobe")
+ALPHA_SQUARED = ("gltf",)
+"""Models whose `roughness` is sqrt(alpha) (glTF's perceptual roughness)."""
 INIT_SAMPLES = 65536
 """At most about this many samples (a regular subsample) enter the start."""
 
@@ -92,21 +96,39 @@ def initial_params(
         params["exponent"] = np.asarray(n)
         norm = (n + 2.0) / (2.0 * np.pi) if model.name == "phong" else (n + 8.0) / (8.0 * np.pi)
     if "roughness" in names:
+        # Near its peak log D falls as -tan^2 / m^2 (Beckmann) or -2 tan^2 / alpha^2 (GGX).
+        width = 2.0 if model.name in GGX_MODELS else 1.0
         m = (
-            float(np.clip(1.0 / np.sqrt(slope), 0.005, 0.95))
+            float(np.clip(np.sqrt(width / slope), 0.005, 0.95))
             if np.isfinite(slope) and slope > 0
             else 0.3
         )
-        params["roughness"] = np.asarray(m)
+        params["roughness"] = np.asarray(np.sqrt(m) if model.name in ALPHA_SQUARED else m)
         norm = 1.0 / (4.0 * np.pi * m * m)
     if "f0" in names:
-        params["f0"] = np.asarray(0.5)
+        params["f0"] = np.full(model.parameter("f0").shape, 0.5)
     if "ks" in names:
         ks = peak_rgb / norm if peak > 0 else np.zeros(3)
         params["ks"] = np.maximum(ks, _SMALL_ALBEDO)
+    if "base_color" in names:  # glTF: a dielectric start, base colour from the diffuse level
+        params["base_color"] = np.clip(np.pi * diffuse / (1.0 - 0.04), 0.02, 1.0)
+        params["metallic"] = np.asarray(0.5)
     for p in model.parameters:  # any other parameter: its documented default
         params.setdefault(p.name, np.full(p.shape, p.default))
     return params
+
+
+def two_lobe_starts(one_lobe: Mapping) -> list[dict[str, np.ndarray]]:
+    """Starts of `ggx-two-lobe` from a one-lobe `ggx` fit: a sharp coat over that lobe, and
+    that lobe as the coat over a wider base."""
+    p = {k: np.asarray(v, dtype=np.float64) for k, v in one_lobe.items()}
+    ks, alpha = np.maximum(p["ks"], _SMALL_ALBEDO), float(p["roughness"])
+    sharp_coat = {**p, "ks": ks, "coat": np.asarray(0.05 * float(np.mean(ks)) + _SMALL_ALBEDO),
+                  "coat_roughness": np.asarray(max(alpha / 4.0, 1e-3))}  # fmt: skip
+    wide_base = {**p, "ks": 0.5 * ks, "roughness": np.asarray(min(3.0 * alpha, 0.9)),
+                 "coat": np.asarray(0.5 * float(np.mean(ks))),
+                 "coat_roughness": np.asarray(alpha)}  # fmt: skip
+    return [sharp_coat, wide_base]
 
 
 def random_start(
@@ -121,7 +143,7 @@ def random_start(
         elif name == "roughness":
             start[name] = np.asarray(10 ** rng.uniform(-2.3, 0.0))
         elif name == "f0":
-            start[name] = np.asarray(rng.uniform(0.02, 0.98))
+            start[name] = np.asarray(rng.uniform(0.02, 0.98, size=p.shape))
         elif p.colour:
             start[name] = np.asarray(base[name]) * np.exp(rng.normal(0.0, 0.5, size=3))
         else:

@@ -27,6 +27,21 @@ TRUTH = {
         "roughness": 0.15,
         "f0": 0.3,
     },
+    "ggx": {
+        "kd": (0.5, 0.3, 0.2),
+        "ks": (0.2, 0.3, 0.4),
+        "roughness": 0.15,
+        "f0": (0.9, 0.5, 0.1),
+    },
+    "gltf": {"base_color": (0.9, 0.6, 0.3), "metallic": 0.3, "roughness": 0.4},
+    "ggx-two-lobe": {
+        "kd": (0.5, 0.3, 0.2),
+        "ks": (0.2, 0.3, 0.4),
+        "roughness": 0.3,
+        "f0": (0.9, 0.5, 0.1),
+        "coat": 0.1,
+        "coat_roughness": 0.05,
+    },
 }
 
 
@@ -55,7 +70,12 @@ def close(result, truth, rtol):
         np.testing.assert_allclose(result.params[k], v, rtol=rtol, atol=rtol * 1e-2, err_msg=k)
 
 
-@pytest.mark.parametrize("name", list(MODELS))
+def test_models_without_separable_form_are_known():
+    """Those are fitted by the joint search through `model.eval` (no projection)."""
+    assert set(MODELS) - set(SEPARABLE_FORMS) == {"gltf", "ggx-two-lobe"}
+
+
+@pytest.mark.parametrize("name", list(SEPARABLE_FORMS))
 def test_separable_form_matches_model_eval(name):
     rng = np.random.default_rng(3)
     wi, wo = _directions(rng, 500), _directions(rng, 500)
@@ -67,7 +87,11 @@ def test_separable_form_matches_model_eval(name):
         value = np.broadcast_to(np.asarray(p["kd"]) / np.pi, expected.shape)
         if form.lobe is not None:
             feats = {k: jnp.asarray(v) for k, v in form.features(wi, wo).items()}
-            value = value + np.asarray(p["ks"]) * np.asarray(form.lobe(p, feats))[:, None]
+            lobe = np.asarray(form.lobe(p, feats))[:, None]
+            if form.fresnel is not None:  # the lobe without Fresnel, times Schlick's F
+                w = np.asarray(feats[form.fresnel])[:, None]
+                lobe = lobe * (np.asarray(p["f0"]) + (1.0 - np.asarray(p["f0"])) * w)
+            value = value + np.asarray(p["ks"]) * lobe
     np.testing.assert_allclose(value, expected, rtol=1e-12, atol=1e-14)
 
 
@@ -77,7 +101,8 @@ def test_transforms_round_trip_and_respect_ranges(name):
     with jax.enable_x64(True):
         for pname, tr in model_transforms(model).items():
             p = model.parameter(pname)
-            values = np.array([max(p.lower, 1e-6) + 1e-3, p.default, min(p.upper, 1e5) * 0.999])
+            lowest = max(p.lower if p.fit_lower is None else p.fit_lower, 1e-6)
+            values = np.array([lowest + 1e-3, p.default, min(p.upper, 1e5) * 0.999])
             back = np.asarray(tr.to_physical(jnp.asarray(tr.to_unconstrained(values))))
             np.testing.assert_allclose(back, values, rtol=1e-8)
             extreme = np.asarray(tr.to_physical(jnp.array([-50.0, 0.0, 50.0])))
@@ -90,7 +115,8 @@ def test_fit_recovers_scattered_samples(name):
     assert result.status == "converged", result.message
     close(result, TRUTH[name], 1e-5)
     assert result.loss < 1e-12 and result.rmse < 1e-6 and result.relative_error < 1e-5
-    assert result.restarts == 1 + 2 or name == "lambert"
+    extra = 2 if name == "ggx-two-lobe" else 0  # its two starts from the one-lobe ggx fit
+    assert result.restarts == 1 + 2 + extra or name == "lambert"
     assert result.restarts_agreed >= 1
 
 
