@@ -40,7 +40,7 @@ from .merl import (
 )
 from .microfacet import ggx_d, smith_visibility
 from .outputs import check_output_dir, check_output_file, prepare_output_dir, replace_together
-from .registry import MODELS, get_model, parse_model_list
+from .registry import DEFAULT_MODELS, MODELS, get_model, parse_model_list
 from .samples import Samples, read_samples, write_samples
 
 __all__ = [
@@ -70,6 +70,7 @@ __all__ = [
     "write_merl",
     "write_samples",
     "MODELS",
+    "DEFAULT_MODELS",
     "BRDFError",
     "BRDFModel",
     "DataFormatError",

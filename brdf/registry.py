@@ -21,6 +21,11 @@ MODELS: Mapping[str, BRDFModel] = MappingProxyType(
 """Registered models in order of evaluation cost (lambert < phong < blinn-phong <
 torrance-sparrow < ggx < gltf < ggx-two-lobe)."""
 
+DEFAULT_MODELS: tuple[str, ...] = ("lambert", "phong", "blinn-phong", "torrance-sparrow")
+"""The models fitted, reported and tried by model selection when none are named. The engine
+models are asked for by name (`--models ggx,...`): ggx fits a full MERL grid in 1 to 3 s, but
+the joint searches of gltf and ggx-two-lobe take minutes there."""
+
 
 def get_model(name: str | BRDFModel) -> BRDFModel:
     """The model called `name` (a `BRDFModel` is returned as is)."""

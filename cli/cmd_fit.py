@@ -22,7 +22,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="MERL .binary file, samples .npz file or catalog material name")  # fmt: skip
     parser.add_argument("--catalog", action="store_true", help="fit every catalog material")
     parser.add_argument("--models", default=None,
-                        help=f"comma-separated models (default: {MODEL_NAMES})")  # fmt: skip
+                        help=f"comma-separated models (default: {MODEL_NAMES}; also ggx, gltf, "
+                        "ggx-two-lobe: see `brdf-fit models`)")  # fmt: skip
     parser.add_argument("--out-dir", required=True, help="folder for the three tables")
     options.add_data_options(parser)
     options.add_seed(parser)
@@ -40,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from brdf import MODELS, check_output_dir, parse_model_list
+    from brdf import DEFAULT_MODELS, check_output_dir, parse_model_list
     from fitting import enable_compilation_cache, params_markdown, write_tables
     from scenes.catalog import CATALOG
 
@@ -55,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
 
     for spec in specs:  # every name and file checked before the first fit
         check_data_spec(spec)
-    models = parse_model_list(args.models or ",".join(MODELS))
+    models = parse_model_list(args.models or ",".join(DEFAULT_MODELS))
     check_output_dir(args.out_dir)
     if args.scene:
         from studies.scene_fit import SCENE_GRAZING_CUTOFF_DEG

@@ -47,7 +47,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--object", default=None, dest="object_id",
                         help="id of the object to fit when the scene has several shapes")  # fmt: skip
     parser.add_argument("--models", default=None,
-                        help=f"comma-separated models (default: {MODEL_NAMES})")  # fmt: skip
+                        help=f"comma-separated models (default: {MODEL_NAMES}; also ggx, gltf, "
+                        "ggx-two-lobe: see `brdf-fit models`)")  # fmt: skip
     parser.add_argument("--out-dir", required=True, help="folder for the tables and mask.png")
     parser.add_argument("--material", default="photographed",
                         help="material name in the tables (default photographed); name it "
@@ -88,13 +89,13 @@ def _pairs(images, scene) -> list[tuple[str, str]]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from brdf import MODELS, check_name, parse_model_list
+    from brdf import DEFAULT_MODELS, check_name, parse_model_list
     from brdf.outputs import atomic_output, prepare_output_dir
     from fitting import enable_compilation_cache, params_markdown, write_tables
     from scenes.diff_render import RenderFitSettings
     from studies.image_fit import IMAGE_GRAZING_CUTOFF_DEG, ImageFitSettings, fit_images
 
-    models = parse_model_list(args.models or ",".join(MODELS))
+    models = parse_model_list(args.models or ",".join(DEFAULT_MODELS))
     material = check_name(args.material, "--material", error=InvalidParameterError)
     pairs = _pairs(args.images, args.scene)
     white = None

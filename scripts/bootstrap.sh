@@ -59,6 +59,12 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
     touch "$stamp"
 fi
 
+# The Khronos glTF validator for the glTF export's tests: npm package pinned in package-lock.json.
+command -v npm >/dev/null 2>&1 || apt_install nodejs npm
+[ -f node_modules/gltf-validator/package.json ] \
+    || npm ci --silent --no-audit --no-fund >/dev/null 2>&1 \
+    || { echo "bootstrap: npm ci failed (the glTF validator is needed by the tests)" >&2; exit 1; }
+
 case "$action" in
     setup) ;;
     demo) exec .venv/bin/brdf-fit report --out-dir reports/default "$@" ;;

@@ -33,7 +33,7 @@ from pathlib import Path
 from brdf.checks import check_stride
 from brdf.errors import InvalidParameterError
 from brdf.outputs import json_number, prepare_output_dir, safe_file_name, write_text_atomic
-from brdf.registry import MODELS, get_model
+from brdf.registry import DEFAULT_MODELS, get_model
 from fitting import FitOptions, fit, write_tables
 from fitting.tables import params_rows
 from scenes import (
@@ -277,7 +277,7 @@ def build_report(
     t_start = time.perf_counter()
     specs = _check_materials(DEFAULT_MATERIALS if materials is None else materials)
     plan = ReportPlan(
-        tuple(get_model(m).name for m in (MODELS if models is None else models)),
+        tuple(get_model(m).name for m in (DEFAULT_MODELS if models is None else models)),
         options or FitOptions(), parse_scene_list(scenes) if scenes else (), settings,
         stride, bin_position, lobe_scale, slice_scale,
     )  # fmt: skip

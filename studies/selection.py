@@ -36,7 +36,7 @@ import numpy as np
 
 from brdf.errors import InvalidParameterError
 from brdf.outputs import json_number
-from brdf.registry import MODELS, get_model
+from brdf.registry import DEFAULT_MODELS, MODELS, get_model
 from fitting import FitOptions, FitResult
 from scenes import Reference, RenderSettings
 
@@ -119,7 +119,7 @@ def model_costs(
     wi = jnp.asarray(wi / np.linalg.norm(wi, axis=1, keepdims=True), dtype=jnp.float32)
     wo = jnp.asarray(wo / np.linalg.norm(wo, axis=1, keepdims=True), dtype=jnp.float32)
     costs = {}
-    for m in models or list(MODELS):
+    for m in models or DEFAULT_MODELS:
         model = get_model(m)
         params = {k: jnp.asarray(v, dtype=jnp.float32) for k, v in model.default_params().items()}
         fn = jax.jit(model.eval)
@@ -262,7 +262,7 @@ def select_model(
         raise InvalidParameterError(
             f"channels must be one of {', '.join(CHANNEL_MODES)}, got {channels!r}"
         )
-    wanted = {get_model(m).name for m in (models or MODELS)}
+    wanted = {get_model(m).name for m in (models or DEFAULT_MODELS)}
     order = [name for name in MODELS if name in wanted]
     scene_name = render_scene_name(data.usage, scene)
     costs = dict(costs) if costs is not None else model_costs(order)
