@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from brdf import MODELS
+from brdf import DEFAULT_MODELS
 from brdf.errors import InvalidParameterError
 from fitting import FitOptions
 from scenes import RenderSettings, resolve_reference
@@ -80,7 +80,7 @@ def test_select_model_matte_picks_lambert(three_lights):
     sel = select("white-diffuse", three_lights, "40dB")
     assert sel.chosen == "lambert" and sel.met
     assert [c.model for c in sel.candidates] == ["lambert"]
-    assert sel.untried == tuple(m for m in MODELS if m != "lambert")
+    assert sel.untried == DEFAULT_MODELS[1:]  # the default candidates, cheapest first
     assert all(c.cost_s_per_sample > 0 for c in sel.candidates)
     assert "chosen: lambert" in "\n".join(sel.lines())
 
