@@ -39,12 +39,11 @@ from brdf.errors import DataFormatError
 from brdf.merl import MERL_SHAPE
 from brdf.registry import MODELS, get_model
 
+from . import classic_twins as twins
 from . import microfacet_twins as ggx_twins
 from ._mitsuba import load_mitsuba
 
 TABLE_PLUGIN = "merl_table"
-_INV_PI = 1.0 / math.pi
-_SCHLICK_MEAN = 1.0 / 21.0  # integral of (1 - mu)^5 2 mu dmu over [0, 1]
 
 
 def plugin_name(model_name: str) -> str:
@@ -80,175 +79,6 @@ def table_bsdf_dict(table) -> dict:
     return {"type": TABLE_PLUGIN, "values": mi.TensorXf(clean.reshape(-1, 3))}
 
 
-# --- Dr.Jit twins of the JAX models ---------------------------------------------------------
-# Each takes (p, wi, wo) with p a dict of Dr.Jit values (RGB as mi.Color3f, scalars mi.Float)
-# and returns f_r (no cosine, no horizon mask) as mi.Color3f.
-
-
-def _diffuse(mi, p, wi, wo):
-    return p["kd"] * _INV_PI
-
-
-def _pow(dr, x, n):
-    """max(0, x)^n, exactly 0 where x <= 0."""
-    positive = x > 0
-    return dr.select(positive, dr.exp(n * dr.log(dr.select(positive, x, 1.0))), 0.0)
-
-
-def _phong(mi, p, wi, wo):
-    import drjit as dr
-
-    n = p["exponent"]
-    mirror = mi.Vector3f(-wi.x, -wi.y, wi.z)
-    lobe = (n + 2.0) / (2.0 * dr.pi) * _pow(dr, dr.dot(mirror, wo), n)
-    return _diffuse(mi, p, wi, wo) + p["ks"] * lobe
-
-
-def _half(dr, mi, wi, wo):
-    v = wi + wo
-    norm2 = dr.squared_norm(v)
-    ok = norm2 > 0
-    return dr.select(ok, v * dr.rsqrt(dr.select(ok, norm2, 1.0)), mi.Vector3f(0, 0, 1))
-
-
-def _blinn_phong(mi, p, wi, wo):
-    import drjit as dr
-
-    n = p["exponent"]
-    h = _half(dr, mi, wi, wo)
-    lobe = (n + 8.0) / (8.0 * dr.pi) * _pow(dr, h.z, n)
-    return _diffuse(mi, p, wi, wo) + p["ks"] * lobe
-
-
-_COS_FLOOR = 1e-9
-
-
-def _beckmann(dr, cos_h, m):
-    c = dr.maximum(cos_h, _COS_FLOOR)
-    c2 = c * c
-    log_d = -(1.0 - c2) / (c2 * m * m) - math.log(math.pi) - 2.0 * dr.log(m) - 4.0 * dr.log(c)
-    return dr.select(cos_h > 0, dr.exp(log_d), 0.0)
-
-
-def _torrance_sparrow(mi, p, wi, wo):
-    """The JAX model's formulation: from the unnormalised half vector v = wi + wo, tan^2
-    theta_h as a sum of squared slopes and 1/cos^4 as (1 + tan^2)^2 (finite at the horizon)."""
-    import drjit as dr
-
-    v = wi + wo
-    n2 = dr.maximum(v.x * v.x + v.y * v.y + v.z * v.z, _COS_FLOOR * _COS_FLOOR)
-    vz_safe = dr.maximum(v.z, _COS_FLOOR)
-    up = dr.maximum(v.z, 0.0)
-    cos_i = dr.maximum(wi.z, _COS_FLOOR)
-    cos_o = dr.maximum(wo.z, _COS_FLOOR)
-    wo_h = dr.maximum(0.5 * dr.sqrt(n2), _COS_FLOOR)
-    inv_wo_h = 1.0 / wo_h
-    ratio = up * inv_wo_h
-    g = dr.minimum(1.0, dr.minimum(ratio * (cos_o * inv_wo_h), ratio * (cos_i * inv_wo_h)))
-    f0 = p["f0"]
-    fresnel = f0 + (1.0 - f0) * dr.power(dr.clip(1.0 - wo_h, 0.0, 1.0), 5)
-    slope_x, slope_y = v.x / vz_safe, v.y / vz_safe
-    tan2 = slope_x * slope_x + slope_y * slope_y
-    inv_m = 1.0 / p["roughness"]
-    log_d = (-tan2 * inv_m * inv_m + 2.0 * dr.log(1.0 + tan2) - math.log(math.pi)
-             + 2.0 * dr.log(inv_m))  # fmt: skip
-    d = dr.select(v.z > 0, dr.exp(log_d), 0.0)
-    lobe = d * g * fresnel * 0.25 / cos_i / cos_o
-    return _diffuse(mi, p, wi, wo) + p["ks"] * lobe
-
-
-# --- Lobe sampling: (mi, p, wi, u2) -> wo and (mi, p, wi, wo) -> pdf(wo) over solid angle --------
-
-
-def _lobe_frame_sample(mi, cos_t, u):
-    import drjit as dr
-
-    sin_t = dr.safe_sqrt(1.0 - cos_t * cos_t)
-    s, c = dr.sincos(2.0 * dr.pi * u)
-    return mi.Vector3f(sin_t * c, sin_t * s, cos_t)
-
-
-def _phong_sample(mi, p, wi, u2):
-    import drjit as dr
-
-    cos_a = dr.power(u2.x, 1.0 / (p["exponent"] + 1.0))
-    mirror = mi.Vector3f(-wi.x, -wi.y, wi.z)
-    return mi.Frame3f(mirror).to_world(_lobe_frame_sample(mi, cos_a, u2.y))
-
-
-def _phong_pdf(mi, p, wi, wo):
-    import drjit as dr
-
-    n = p["exponent"]
-    mirror = mi.Vector3f(-wi.x, -wi.y, wi.z)
-    return (n + 1.0) / (2.0 * dr.pi) * _pow(dr, dr.dot(mirror, wo), n)
-
-
-def _reflect(dr, wi, h):
-    return 2.0 * dr.dot(wi, h) * h - wi
-
-
-def _half_pdf_to_wo(dr, mi, pdf_h_fn, p, wi, wo):
-    h = _half(dr, mi, wi, wo)
-    wo_h = dr.dot(wo, h)
-    ok = (wo_h > 0) & (h.z > 0)
-    return dr.select(ok, pdf_h_fn(dr, p, h.z) / (4.0 * dr.select(ok, wo_h, 1.0)), 0.0)
-
-
-def _blinn_pdf_h(dr, p, cos_h):
-    n = p["exponent"]
-    return (n + 1.0) / (2.0 * dr.pi) * _pow(dr, cos_h, n)
-
-
-def _blinn_phong_sample(mi, p, wi, u2):
-    import drjit as dr
-
-    cos_h = dr.power(u2.x, 1.0 / (p["exponent"] + 1.0))
-    return _reflect(dr, wi, _lobe_frame_sample(mi, cos_h, u2.y))
-
-
-def _blinn_phong_pdf(mi, p, wi, wo):
-    import drjit as dr
-
-    return _half_pdf_to_wo(dr, mi, _blinn_pdf_h, p, wi, wo)
-
-
-def _beckmann_pdf_h(dr, p, cos_h):
-    return _beckmann(dr, cos_h, p["roughness"]) * dr.maximum(cos_h, 0.0)
-
-
-def _beckmann_sample(mi, p, wi, u2):
-    import drjit as dr
-
-    m = p["roughness"]
-    tan2 = -m * m * dr.log(dr.maximum(1.0 - u2.x, 1e-12))
-    cos_h = dr.rsqrt(1.0 + tan2)
-    return _reflect(dr, wi, _lobe_frame_sample(mi, cos_h, u2.y))
-
-
-def _beckmann_pdf(mi, p, wi, wo):
-    import drjit as dr
-
-    return _half_pdf_to_wo(dr, mi, _beckmann_pdf_h, p, wi, wo)
-
-
-def _mean(dr, c):
-    return (c.x + c.y + c.z) / 3.0
-
-
-def _albedo_ks(mi, p):
-    import drjit as dr
-
-    return _mean(dr, p["ks"])
-
-
-def _albedo_ks_schlick(mi, p):
-    import drjit as dr
-
-    f0 = p["f0"]
-    return _mean(dr, p["ks"]) * (f0 + (1.0 - f0) * _SCHLICK_MEAN)
-
-
 @dataclass(frozen=True)
 class DrJitTwin:
     """The Dr.Jit version of a registry model: f_r and (for specular models) its lobe sampler."""
@@ -262,11 +92,16 @@ class DrJitTwin:
 
 
 TWINS: Mapping[str, DrJitTwin] = {
-    "lambert": DrJitTwin(_diffuse),
-    "phong": DrJitTwin(_phong, _phong_sample, _phong_pdf, _albedo_ks),
-    "blinn-phong": DrJitTwin(_blinn_phong, _blinn_phong_sample, _blinn_phong_pdf, _albedo_ks),
+    "lambert": DrJitTwin(twins.diffuse),
+    "phong": DrJitTwin(twins.phong, twins.phong_sample, twins.phong_pdf, twins.albedo_ks),
+    "blinn-phong": DrJitTwin(
+        twins.blinn_phong, twins.blinn_phong_sample, twins.blinn_phong_pdf, twins.albedo_ks
+    ),
     "torrance-sparrow": DrJitTwin(
-        _torrance_sparrow, _beckmann_sample, _beckmann_pdf, _albedo_ks_schlick
+        twins.torrance_sparrow,
+        twins.beckmann_sample,
+        twins.beckmann_pdf,
+        twins.albedo_ks_schlick,
     ),
     "ggx": DrJitTwin(
         ggx_twins.ggx_f_r, ggx_twins.ggx_sample, ggx_twins.ggx_pdf, ggx_twins.ggx_albedo
@@ -360,12 +195,12 @@ def _plugin_classes():
             if self.twin.diffuse_albedo is not None:
                 a_d = self.twin.diffuse_albedo(mi, self.params)
             else:
-                a_d = _mean(dr, self.params["kd"])
+                a_d = twins.mean(dr, self.params["kd"])
             total = a_d + a_s
             return dr.select(total > 0, a_s / dr.select(total > 0, total, 1.0), 0.0)
 
         def _pdf(self, wi, wo, p_lobe):
-            pdf = (1.0 - p_lobe) * dr.maximum(wo.z, 0.0) * _INV_PI
+            pdf = (1.0 - p_lobe) * dr.maximum(wo.z, 0.0) * twins.INV_PI
             if self.twin.lobe_pdf is not None:
                 pdf += p_lobe * self.twin.lobe_pdf(mi, self.params, wi, wo)
             return pdf
@@ -426,7 +261,7 @@ def _plugin_classes():
             wi = si.wi
             ok = active & (wi.z > 0) & (wo.z > 0)
             value = self.lookup(wi, wo) * wo.z
-            pdf = dr.maximum(wo.z, 0.0) * _INV_PI
+            pdf = dr.maximum(wo.z, 0.0) * twins.INV_PI
             return dr.select(ok, value, 0.0), dr.select(ok, pdf, 0.0)
 
         def sample(self, ctx, si, sample1, sample2, active=True):
@@ -454,7 +289,7 @@ def merl_index(mi, wi, wo):
     """
     import drjit as dr
 
-    h = _half(dr, mi, wi, wo)
+    h = twins.half(dr, mi, wi, wo)
     theta_h = dr.acos(dr.clip(h.z, -1.0, 1.0))
     phi_h = dr.atan2(h.y, h.x)
     # rotate wi by -phi_h about z, then by -theta_h about y
