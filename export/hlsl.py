@@ -14,8 +14,6 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from brdf import get_model
-
 from . import glsl
 from .albedo import albedo_table
 from .glsl import MAX_LIGHTS
@@ -55,14 +53,9 @@ def brdf_function(model_name: str) -> str:
 
 
 def brdf_include(model_name: str, params: Mapping[str, object], *, title: str = "") -> str:
-    """``<material>.<model>.brdf.hlsl``: ``float3 brdf(float3 wi, float3 wo)``, same contract."""
-    model = get_model(model_name)
-    head = (
-        f"// {title or model.name}: {model.formula}\n"
-        "// brdf(wi, wo): local frame (z = normal), wi towards the light, wo towards the viewer,\n"
-        "// both unit; returns f_r in 1/sr without the cosine, 0 at or below the horizon.\n"
-    )
-    return head + parameter_constants(model_name, params) + "\n" + brdf_function(model_name)
+    """``<material>.<model>.brdf.hlsl``: ``float3 brdf(float3 wi, float3 wo)``, same contract
+    (the GLSL include, translated)."""
+    return to_hlsl(glsl.brdf_include(model_name, params, title=title))
 
 
 PROGRAM = """\
