@@ -7,6 +7,7 @@ import re
 
 import numpy as np
 import pytest
+from scene_files import point_light_xml
 
 from fitting import read_params
 from scenes import model_bsdf_dict, write_exr, write_png
@@ -16,17 +17,7 @@ TRUTH = {"kd": [0.3, 0.2, 0.1], "ks": 0.4, "exponent": 60.0}
 SIZE = (32, 32)
 cli_main = importlib.import_module("cli.main")
 
-SCENE_XML = """<scene version="3.0.0">
-  <sensor type="perspective">
-    <float name="fov" value="30"/>
-    <transform name="to_world"><lookat origin="0,0,4.2" target="0,0,0" up="0,1,0"/></transform>
-    <film type="hdrfilm"><integer name="width" value="32"/><integer name="height" value="32"/>
-      <rfilter type="box"/></film>
-  </sensor>
-  <shape type="sphere" id="ball"><bsdf type="diffuse"/></shape>
-  <emitter type="point"><point name="position" x="3" y="3" z="3"/>
-    <rgb name="intensity" value="20"/></emitter>
-</scene>"""
+SCENE_XML = point_light_xml()
 
 
 @pytest.fixture(scope="module")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scene_files import point_light_xml
 
 from brdf import InvalidParameterError
 from fitting import FitResult
@@ -17,28 +18,13 @@ SIZE = (48, 48)
 LIGHTS = ((3.0, 3.0, 3.0), (-3.0, 1.0, 4.0))
 
 
-def point_light_xml(position, res=SIZE) -> str:
-    x, y, z = position
-    return f"""<scene version="3.0.0">
-  <sensor type="perspective">
-    <float name="fov" value="30"/>
-    <transform name="to_world"><lookat origin="0,0,4.2" target="0,0,0" up="0,1,0"/></transform>
-    <film type="hdrfilm"><integer name="width" value="{res[0]}"/>
-      <integer name="height" value="{res[1]}"/><rfilter type="box"/></film>
-  </sensor>
-  <shape type="sphere" id="ball"><bsdf type="diffuse"/></shape>
-  <emitter type="point"><point name="position" x="{x}" y="{y}" z="{z}"/>
-    <rgb name="intensity" value="20"/></emitter>
-</scene>"""
-
-
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory):
     folder = tmp_path_factory.mktemp("scenes")
     paths = []
     for i, position in enumerate(LIGHTS):
         path = folder / f"lamp{i}.xml"
-        path.write_text(point_light_xml(position))
+        path.write_text(point_light_xml(SIZE, position))
         paths.append(str(path))
     return ["grazing", *paths]
 
@@ -173,7 +159,7 @@ def scenes_96(tmp_path_factory):
     paths = []
     for i, position in enumerate(LIGHTS):
         path = folder / f"lamp{i}.xml"
-        path.write_text(point_light_xml(position, res=(96, 96)))
+        path.write_text(point_light_xml((96, 96), position))
         paths.append(str(path))
     return ["grazing", *paths]
 
