@@ -70,9 +70,16 @@ def _brdf_explorer(record, out_dir, stem, options):
 
 
 def _mitsuba(record, out_dir, stem, options):
-    from .mitsuba_xml import write_mitsuba
+    """The exact element plus the closest built-in; a record carrying a
+    `mitsuba_xml.MeasuredSubstitution` under ``"substitution"`` (put there by the caller that
+    measured it, e.g. ``brdf-fit export``) gets that measurement and candidate in the file."""
+    from .mitsuba_xml import MeasuredSubstitution, write_mitsuba
 
-    return write_mitsuba(record, out_dir, stem), {}
+    measured = record.get("substitution")
+    if not isinstance(measured, MeasuredSubstitution):
+        measured = None  # a params.json field of that name is not a measurement
+    paths = write_mitsuba(record, out_dir, stem, measured=measured)
+    return paths, ({"substitution": measured} if measured is not None else {})
 
 
 def _gltf(record, out_dir, stem, options):
