@@ -426,6 +426,13 @@ def dict_xml(bsdf: Mapping, *, bsdf_id: str = "", indent: int = 0, name: str = "
 # --- The file --------------------------------------------------------------------------------
 
 
+def _comment_safe(text: str) -> str:
+    """`text` without ``--``, which an XML comment may not contain."""
+    while "--" in text:
+        text = text.replace("--", "- -")
+    return text
+
+
 @dataclass(frozen=True)
 class MeasuredSubstitution:
     """What `scenes.substitution` measured, for the file's comment: the chosen candidate's
@@ -455,7 +462,7 @@ def mitsuba_file_text(
     """The text `write_mitsuba` writes (see the module docstring for the layout)."""
     exact = bsdf_xml(model_name, params, bsdf_id=stem)
     candidates, reason = builtin_candidates(model_name, params)
-    head = f"<!-- {stem}: paste into a Mitsuba 3 scene"
+    head = f"<!-- {_comment_safe(stem)}: paste into a Mitsuba 3 scene"
     if not candidates and not reason:
         note = "; brdf_* plugins need scenes.register_plugins()" if "brdf_" in exact else ""
         return f"{head}{note} -->\n{exact}"
@@ -463,7 +470,7 @@ def mitsuba_file_text(
     if not candidates:
         return (
             f"{head}. Exact: the toolkit's {plugin} (call scenes.register_plugins() first).\n"
-            f"     No built-in Mitsuba BSDF: {reason}. -->\n{exact}"
+            f"     No built-in Mitsuba BSDF: {_comment_safe(reason)}. -->\n{exact}"
         )
     chosen = candidates[0]
     if measured is not None:
@@ -476,12 +483,12 @@ def mitsuba_file_text(
     error = (
         _measured_text(measured)
         if measured is not None
-        else "not measured (brdf-fit export --format mitsuba measures it; or call "
+        else "not measured (brdf-fit export, format mitsuba, measures it; or call "
         "scenes.substitution.measure_substitution)"
     )
-    builtin = dict_xml(chosen.bsdf, bsdf_id=stem)
-    if "--" in builtin:
-        raise InvalidParameterError("the built-in element cannot be written inside a comment")
+    # an id with "--" (safe_name keeps hyphens) cannot sit in a comment: its second hyphen
+    # becomes the character reference &#45;, which is a hyphen again once uncommented
+    builtin = dict_xml(chosen.bsdf, bsdf_id=stem).replace("--", "-&#45;")
     return (
         f"{head}.\n"
         f"     Active: the exact element, the toolkit's {plugin} (call scenes.register_plugins()"
