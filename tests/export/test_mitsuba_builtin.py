@@ -226,3 +226,16 @@ def test_a_name_with_double_hyphens_stays_a_valid_comment(tmp_path):
     text = path.read_text()
     ET.parse(path)
     assert ET.fromstring(builtin_block(text)).get("id") == "a--b.ggx"  # once uncommented
+
+
+def test_principled_has_f0_004_and_alpha_roughness_squared():
+    from scenes import eval_bsdf
+
+    # a black dielectric: only the specular lobe, F0 of eta 1.5; a white mirror conductor of
+    # alpha = roughness^2 has the same lobe with F = 1
+    black = principled_dict({"base_color": [0.0] * 3, "metallic": 0.0, "roughness": 0.3})
+    mirror = {"type": "roughconductor", "distribution": "ggx", "alpha": 0.09,
+              "eta": {"type": "rgb", "value": [0.0] * 3},
+              "k": {"type": "rgb", "value": [1.0] * 3}}  # fmt: skip
+    ratio = eval_bsdf(black, NORMAL, NORMAL) / eval_bsdf(mirror, NORMAL, NORMAL)
+    np.testing.assert_allclose(ratio[0], 0.04, rtol=1e-4)
