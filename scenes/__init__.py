@@ -25,6 +25,7 @@ from .render import Reference, render, resolve_reference, table_reference
 from .scene_defs import DEFAULT_SCENE, SCENES, SceneSpec, get_scene, parse_scene_list
 from .settings import RenderSettings, check_resolution, check_spp
 from .sources import load_reflectance, load_table, synthesize
+from .substitution import Substitution, measure_substitution
 from .usage import SceneUsage, compute_usage, load_usage, read_usage, write_usage
 
 __all__ = [
@@ -38,6 +39,7 @@ __all__ = [
     "RenderSettings",
     "SceneSpec",
     "SceneUsage",
+    "Substitution",
     "check_resolution",
     "check_spp",
     "compare",
@@ -54,6 +56,7 @@ __all__ = [
     "load_usage",
     "measure_merl",
     "measure_samples",
+    "measure_substitution",
     "model_bsdf_dict",
     "parse_scene_list",
     "psnr",
