@@ -233,8 +233,8 @@ def _additive_blend(terms: Sequence[tuple[np.ndarray, object]]) -> dict | str:
     unbounded ``srgb`` spectrum; impossible when the others alone reach 1.
     """
     terms = [(np.asarray(r, dtype=np.float64), make) for r, make in terms if np.max(r) > 0.0]
-    if not terms:
-        return "every term is zero"
+    if not terms:  # black
+        return {"type": "diffuse", "reflectance": _rgb(0.0)}
     maxima = [float(np.max(r)) for r, _ in terms]
     total = sum(maxima)
     if total <= 1.0:
@@ -348,10 +348,13 @@ def _gltf(p: Mapping) -> list[BuiltinCandidate]:
         blend = metal
     else:
         blend = {"type": "blendbsdf", "weight": metallic, "a": plastic, "b": metal}
+    principled = BuiltinCandidate(
+        "principled", "principled", principled_dict(p), "specular 0.5 (eta 1.5, F0 0.04)"
+    )
+    if float(p.get("clearcoat", 0.0)) > 0.0:
+        return [principled]  # the plastic+conductor blend has no coat
     return [
-        BuiltinCandidate(
-            "principled", "principled", principled_dict(p), "specular 0.5 (eta 1.5, F0 0.04)"
-        ),
+        principled,
         BuiltinCandidate(
             "plastic+conductor",
             "+".join(_plugins(blend)),
@@ -369,7 +372,8 @@ def _plugins(bsdf: Mapping) -> list[str]:
     return sorted(names, key=lambda name: name == "diffuse")
 
 
-_BUILDERS = {"ggx": _ggx, "gltf": _gltf, "ggx-two-lobe": _ggx_two_lobe}
+_BUILDERS = {"ggx": _ggx, "gltf": _gltf, "ggx-two-lobe": _ggx_two_lobe, "gltf-clearcoat": _gltf}
+"""Model name -> candidate builder (``gltf-clearcoat`` takes effect once that model exists)."""
 
 
 def builtin_candidates(

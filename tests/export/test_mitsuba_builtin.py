@@ -239,3 +239,14 @@ def test_principled_has_f0_004_and_alpha_roughness_squared():
               "k": {"type": "rgb", "value": [1.0] * 3}}  # fmt: skip
     ratio = eval_bsdf(black, NORMAL, NORMAL) / eval_bsdf(mirror, NORMAL, NORMAL)
     np.testing.assert_allclose(ratio[0], 0.04, rtol=1e-4)
+
+
+def test_a_black_ggx_is_a_black_diffuse_and_the_coat_keeps_only_principled():
+    black = {"kd": [0.0] * 3, "ks": [0.0] * 3, "roughness": 0.3, "f0": [0.5] * 3}
+    (candidate, _), reason = builtin_candidates("ggx", black)
+    assert candidate.bsdf == {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0] * 3}}
+    coated = {"base_color": [0.8] * 3, "metallic": 0.0, "roughness": 0.4, "clearcoat": 0.5,
+              "clearcoat_roughness": 0.1}  # fmt: skip
+    from export.mitsuba_xml import _gltf
+
+    assert [c.label for c in _gltf(coated)] == ["principled"]
