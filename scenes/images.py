@@ -153,8 +153,11 @@ def side_by_side_figure(
 
     labels = list(images)
     columns = 1 + len(labels)
-    fig = Figure(figsize=(2.6 * columns + 0.8, 5.6), layout="constrained")
+    width = 2.6 * columns + 0.8
+    fig = Figure(figsize=(width, 5.6))
     axes = fig.subplots(2, columns, squeeze=False)
+    fig.subplots_adjust(left=0.1 / width, right=1.0 - 0.9 / width, bottom=0.03, top=0.84,
+                        wspace=0.08, hspace=0.3)  # fmt: skip
     maps = {label: error_map(reference, images[label]) for label in labels}
     vmax = max([float(np.percentile(m, 99.5)) for m in maps.values()] + [1e-6])
     axes[0, 0].imshow(tone_map(reference, exposure=exposure))
@@ -182,7 +185,8 @@ def side_by_side_figure(
         ax.set_xticks([])
         ax.set_yticks([])
     if heat is not None:
-        fig.colorbar(heat, ax=list(axes[1, 1:]), shrink=0.9, label="|error| (linear)")
+        colour_bar_axes = fig.add_axes((1.0 - 0.75 / width, 0.06, 0.12 / width, 0.34))
+        fig.colorbar(heat, cax=colour_bar_axes, label="|error| (linear)")
     if title:
         fig.suptitle(title, fontsize=10)
     return fig

@@ -39,8 +39,9 @@ def comparison_figure(raster: np.ndarray, mitsuba: np.ndarray, errors: Mapping, 
 
     from . import error_map, tone_map
 
-    fig = Figure(figsize=(9.0, 3.4), layout="constrained")
+    fig = Figure(figsize=(9.0, 3.4))
     axes = fig.subplots(1, 3)
+    fig.subplots_adjust(left=0.01, right=0.93, bottom=0.03, top=0.84, wspace=0.06)
     axes[0].imshow(tone_map(raster))
     axes[0].set_title("OpenGL raster", fontsize=9)
     axes[1].imshow(tone_map(mitsuba))
@@ -48,7 +49,7 @@ def comparison_figure(raster: np.ndarray, mitsuba: np.ndarray, errors: Mapping, 
     heat = axes[2].imshow(error_map(mitsuba, raster), cmap="inferno")
     psnr = "inf" if errors["psnr"] is None else f"{errors['psnr']:.1f}"
     axes[2].set_title(f"|error|  PSNR {psnr} dB, rel. L2 {errors['relative_l2']:.4f}", fontsize=8)
-    fig.colorbar(heat, ax=axes[2], shrink=0.8)
+    fig.colorbar(heat, cax=fig.add_axes((0.94, 0.1, 0.012, 0.66)))
     for ax in axes:
         ax.set_xticks([])
         ax.set_yticks([])

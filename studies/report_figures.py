@@ -36,8 +36,11 @@ def lobe_figure(table, fits: Sequence, *, scale: str = "both", title: str = ""):
         raise InvalidParameterError(f"lobe scale {scale!r} (choose from {', '.join(LOBE_SCALES)})")
     rows = ("linear", "log") if scale == "both" else (scale,)
     angles = plots.LOBE_INCIDENCE_DEG
-    fig = Figure(figsize=(3.1 * len(angles), 2.7 * len(rows) + 0.6), layout="constrained")
+    height = 2.7 * len(rows) + 0.6
+    fig = Figure(figsize=(3.1 * len(angles), height))
     axes = fig.subplots(len(rows), len(angles), subplot_kw={"projection": "polar"}, squeeze=False)
+    fig.subplots_adjust(left=0.03, right=0.97, bottom=0.5 / height, top=1.0 - 0.75 / height,
+                        wspace=0.3, hspace=0.45)  # fmt: skip
     for col, theta_i in enumerate(angles):
         theta_o, wi, wo = plots.incidence_plane_directions(theta_i)
         cos_i = wi[:, 2]
@@ -57,7 +60,7 @@ def lobe_figure(table, fits: Sequence, *, scale: str = "both", title: str = ""):
                 title=f"theta_i = {theta_i:g} deg ({row_scale})",
             )
     handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=8)
+    fig.legend(handles, labels, loc="lower center", ncols=len(labels), fontsize=8)
     if title:
         fig.suptitle(title, fontsize=10)
     return fig
@@ -95,8 +98,11 @@ def slice_figure(table, fits: Sequence, *, scale: str = "cbrt", title: str = "")
     differences = {m: np.abs(images[m] - measured) for m in images if m != "measured"}
     norm = plots.slice_norm([*images.values(), *differences.values()], scale=scale, region=region)
     columns = len(images)
-    fig = Figure(figsize=(2.5 * columns + 1.0, 5.2), layout="constrained")
+    width = 2.5 * columns + 1.0
+    fig = Figure(figsize=(width, 5.2))
     axes = fig.subplots(2, columns, squeeze=False)
+    fig.subplots_adjust(left=0.45 / width, right=1.0 - 1.0 / width, bottom=0.09, top=0.9,
+                        wspace=0.35, hspace=0.4)  # fmt: skip
     for col, (label, image) in enumerate(images.items()):
         plots.plot_slice(axes[0, col], image, norm=norm, title=label, region=region)
     for col, (label, diff) in enumerate(differences.items(), start=1):
@@ -115,9 +121,8 @@ def slice_figure(table, fits: Sequence, *, scale: str = "cbrt", title: str = "")
         va="center",
         transform=axes[1, 0].transAxes,
     )
-    fig.colorbar(
-        axes[0, 0].images[0], ax=list(axes[:, -1]), shrink=0.9, label="f_r (1/sr)", extend="max"
-    )
+    colour_bar_axes = fig.add_axes((1.0 - 0.8 / width, 0.12, 0.12 / width, 0.75))
+    fig.colorbar(axes[0, 0].images[0], cax=colour_bar_axes, label="f_r (1/sr)", extend="max")
     if title:
         fig.suptitle(title, fontsize=10)
     return fig
