@@ -226,23 +226,36 @@ def _standard_errors(params: dict, data: dict, problem: Problem) -> dict:
     return unravel(jnp.sqrt(jnp.maximum(jnp.diag(cov), 0.0)))
 
 
-_solve_jit = jax.jit(_solve, static_argnames=("problem",))
-_se_jit = jax.jit(_standard_errors, static_argnames=("problem",))
-
-
 def _kernel(kind: str):
-    """The jitted function of a solve `kind`: "solve" (optimistix), "newton" (the exact 1-D
-    search of `fitting.newton`) or "se" (standard errors)."""
+    """The function of a solve `kind`: "solve" (optimistix), "newton" (the exact 1-D search of
+    `fitting.newton`) or "se" (standard errors); (a, b, problem) -> outputs."""
     if kind == "newton":
         from .newton import newton_solve
 
-        return jax.jit(newton_solve, static_argnames=("problem",))
-    return _solve_jit if kind == "solve" else _se_jit
+        return newton_solve
+    return _solve if kind == "solve" else _standard_errors
 
 
 def _signature(tree) -> tuple:
     leaves, treedef = jax.tree_util.tree_flatten(tree)
     return treedef, tuple((leaf.shape, str(leaf.dtype)) for leaf in leaves)
+
+
+def _lowered(kind: str, problem: Problem, a, b, signatures: tuple, x64: bool, directory):
+    """The solver lowered for these argument shapes: deserialised from the traced-solver
+    cache in `directory` (`fitting.trace_cache`; None: no cache) where it holds it, else
+    traced (and stored there)."""
+    from . import trace_cache
+
+    fn = jax.jit(functools.partial(_kernel(kind), problem=problem))
+    key = trace_cache.cache_key(kind, problem, signatures, x64) if directory else None
+    if key is None:
+        return fn.lower(a, b)
+    exported = trace_cache.load(directory, key)
+    if exported is None:
+        exported = jax.export.export(fn)(a, b)
+        trace_cache.store(directory, key, exported)
+    return jax.jit(exported.call).lower(a, b)
 
 
 @functools.lru_cache(maxsize=64)
@@ -255,10 +268,13 @@ def _compiled(kind: str, problem: Problem, sig_a: tuple, sig_b: tuple, x64: bool
             treedef, [jax.ShapeDtypeStruct(s, jnp.dtype(d)) for s, d in leaves]
         )
 
-    fn = _kernel(kind)
+    from .trace_cache import traced_dir
+
     t0 = time.perf_counter()
     with jax.enable_x64(x64):
-        compiled = fn.lower(structs(sig_a), structs(sig_b), problem=problem).compile()
+        lowered = _lowered(kind, problem, structs(sig_a), structs(sig_b), (sig_a, sig_b), x64,
+                           traced_dir())  # fmt: skip
+        compiled = lowered.compile()
     return compiled, time.perf_counter() - t0
 
 
