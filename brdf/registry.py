@@ -8,23 +8,41 @@ from __future__ import annotations
 from collections.abc import Mapping
 from types import MappingProxyType
 
-from . import blinn_phong, ggx, ggx_two_lobe, gltf, lambert, phong, torrance_sparrow
+from . import (
+    blinn_phong,
+    ggx,
+    ggx_two_lobe,
+    gltf,
+    gltf_clearcoat,
+    lambert,
+    phong,
+    torrance_sparrow,
+)
 from ._model import BRDFModel
 from .errors import UnknownNameError
 
 MODELS: Mapping[str, BRDFModel] = MappingProxyType(
     {
         m.MODEL.name: m.MODEL
-        for m in (lambert, phong, blinn_phong, torrance_sparrow, ggx, gltf, ggx_two_lobe)
+        for m in (
+            lambert,
+            phong,
+            blinn_phong,
+            torrance_sparrow,
+            ggx,
+            gltf,
+            gltf_clearcoat,
+            ggx_two_lobe,
+        )
     }
 )
 """Registered models in order of evaluation cost (lambert < phong < blinn-phong <
-torrance-sparrow < ggx < gltf < ggx-two-lobe)."""
+torrance-sparrow < ggx < gltf < gltf-clearcoat < ggx-two-lobe)."""
 
 DEFAULT_MODELS: tuple[str, ...] = ("lambert", "phong", "blinn-phong", "torrance-sparrow")
 """The models fitted, reported and tried by model selection when none are named. The engine
 models are asked for by name (`--models ggx,...`): ggx fits a full MERL grid in 1 to 3 s, but
-the joint searches of gltf and ggx-two-lobe take minutes there."""
+the joint searches of gltf, gltf-clearcoat and ggx-two-lobe take minutes there."""
 
 
 def get_model(name: str | BRDFModel) -> BRDFModel:

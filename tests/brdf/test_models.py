@@ -44,8 +44,18 @@ def x64():
         yield
 
 
+NOT_RECIPROCAL = {
+    "gltf-clearcoat": "KHR_materials_clearcoat weights the coat by a Schlick Fresnel of N.V (the "
+    "view direction) alone; test_gltf_clearcoat_non_reciprocity_is_exactly_the_coat_fresnel "
+    "checks the asymmetry against the formula",
+}
+"""Models exempt from the reciprocity test, with the reason."""
+
+
 @pytest.mark.parametrize("name", MODEL_NAMES)
 def test_model_reciprocity(name):
+    if name in NOT_RECIPROCAL:
+        pytest.skip(NOT_RECIPROCAL[name])
     model = MODELS[name]
     rng = np.random.default_rng(1)
     wi, wo = random_directions(rng, 2000), random_directions(rng, 2000)
@@ -82,13 +92,20 @@ def test_model_zero_below_horizon(name):
         assert np.all(np.asarray(model.eval(params, wo, wi)) == 0.0)
 
 
-def directional_albedo(model, params, theta_i: float, n_theta=600, n_phi=1200) -> np.ndarray:
-    """Integral of f_r cos(theta_o) over the hemisphere (midpoint rule in theta, phi)."""
+def directional_albedo(
+    model, params, theta_i: float, n_theta=600, n_phi=1200, *, view_side=False
+) -> np.ndarray:
+    """Integral of f_r cos(theta_o) over the hemisphere (midpoint rule in theta, phi): the
+    light-side albedo of light from theta_i. With `view_side`, the integral over wi of
+    f_r(wi, wo) cos(theta_i) for a fixed wo at theta_i instead (the same for a reciprocal
+    model; a white furnace seen from wo)."""
     theta = (np.arange(n_theta) + 0.5) * (np.pi / 2) / n_theta
     phi = (np.arange(n_phi) + 0.5) * 2 * np.pi / n_phi
     t, p = np.meshgrid(theta, phi, indexing="ij")
     wo = np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], axis=-1)
     wi = np.broadcast_to([np.sin(theta_i), 0.0, np.cos(theta_i)], wo.shape)
+    if view_side:
+        wi, wo = wo, wi
     f = np.asarray(model.eval(as_jax(params), jnp.asarray(wi), jnp.asarray(wo)))
     d_omega = np.sin(t) * (np.pi / 2 / n_theta) * (2 * np.pi / n_phi)
     return np.sum(f * (np.cos(t) * d_omega)[..., None], axis=(0, 1))
@@ -108,6 +125,11 @@ LOBE_SWEEP = {
     "gltf": [
         {"base_color": (1.0, 1.0, 1.0), "metallic": 1.0, "roughness": r} for r in (0.22, 0.55, 1.0)
     ],
+    "gltf-clearcoat": [
+        {"base_color": (1.0, 1.0, 1.0), "metallic": 1.0, "roughness": r, "clearcoat": 1.0,
+         "clearcoat_roughness": c}
+        for r, c in ((0.22, 0.05), (1.0, 0.3))
+    ],
     "ggx-two-lobe": [
         {"kd": (0.6, 0.3, 0.0), "ks": (0.1, 0.4, 0.7), "roughness": a, "f0": (0.04, 0.5, 1.0),
          "coat": 0.3, "coat_roughness": c}
@@ -118,7 +140,8 @@ LOBE_SWEEP = {
 
 @pytest.mark.parametrize("name", MODEL_NAMES)
 def test_model_directional_albedo_at_most_one(name):
-    """Over the documented energy-conserving range (kd + bound * ks <= 1), albedo <= 1."""
+    """Over the documented energy-conserving range (kd + bound * ks <= 1), albedo <= 1 (for a
+    model that is not reciprocal: the view-side albedo, the bound its energy note states)."""
     model = MODELS[name]
     bound = model.specular_albedo_bound
     colour = {"kd": np.array([1.0, 0.4, 0.0])} if "kd" in model.parameter_names else {}
@@ -128,7 +151,9 @@ def test_model_directional_albedo_at_most_one(name):
         params = {**colour, **{k: np.asarray(v) for k, v in lobe.items()}}
         assert model.is_physically_plausible(params)
         for theta_deg in (0, 20, 45, 60, 75, 85, 89):
-            albedo = directional_albedo(model, params, np.radians(theta_deg))
+            albedo = directional_albedo(
+                model, params, np.radians(theta_deg), view_side=name in NOT_RECIPROCAL
+            )
             assert np.all(albedo <= 1.0 + 1e-3), (lobe, theta_deg, albedo)
     if name == "lambert":
         np.testing.assert_allclose(directional_albedo(model, colour, 0.3), colour["kd"], atol=1e-4)
@@ -145,6 +170,75 @@ def test_gltf_dielectric_gains_energy_at_grazing_as_the_specification_writes_it(
     assert np.all(directional_albedo(model, params, np.radians(89.0)) > 1.3)
 
 
+def coat_fresnel_np(cos_view):
+    return 0.04 + 0.96 * (1.0 - np.abs(cos_view)) ** 5
+
+
+def test_gltf_clearcoat_is_the_specifications_mix_of_gltf_and_the_coat_lobe():
+    """f = (1 - k F_c(wo)) gltf(c, m, r) + k F_c(wo) V D(rc^2), F_c of the view cosine; the
+    coat lobe V D is gltf's metal with base colour 1 (F = 1) at roughness rc."""
+    coated, gltf = MODELS["gltf-clearcoat"], MODELS["gltf"]
+    rng = np.random.default_rng(5)
+    wi, wo = random_directions(rng, 3000), random_directions(rng, 3000)
+    for _ in range(3):
+        base = {"base_color": rng.uniform(0, 1, 3), "metallic": np.asarray(rng.uniform()),
+                "roughness": np.asarray(rng.uniform(0.05, 1.0))}  # fmt: skip
+        k, rc = rng.uniform(), rng.uniform(0.02, 1.0)
+        params = {**base, "clearcoat": np.asarray(k), "clearcoat_roughness": np.asarray(rc)}
+        lobe_params = {"base_color": np.ones(3), "metallic": np.asarray(1.0),
+                       "roughness": np.asarray(rc)}  # fmt: skip
+        material = np.asarray(gltf.eval(as_jax(base), wi, wo))
+        lobe = np.asarray(gltf.eval(as_jax(lobe_params), wi, wo))
+        weight = (k * coat_fresnel_np(wo[:, 2]))[:, None]
+        expected = (1 - weight) * material + weight * lobe
+        got = np.asarray(coated.eval(as_jax(params), wi, wo))
+        np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-14)
+        no_coat = np.asarray(coated.eval(as_jax({**params, "clearcoat": np.asarray(0.0)}), wi, wo))
+        np.testing.assert_allclose(no_coat, material, rtol=1e-12, atol=1e-14)
+
+
+def test_gltf_clearcoat_non_reciprocity_is_exactly_the_coat_fresnel():
+    """Base colour 0, metallic 1, clearcoat 1, clearcoat_roughness = roughness: with S = V D
+    and w = (1 - wo.h)^5, f(wi, wo) = S (w + F_c(wo) (1 - w)), so
+    f(wi, wo) / f(wo, wi) = (w + F_c(cos_o) (1 - w)) / (w + F_c(cos_i) (1 - w))."""
+    model = MODELS["gltf-clearcoat"]
+    params = as_jax({"base_color": np.zeros(3), "metallic": 1.0, "roughness": 0.6,
+                     "clearcoat": 1.0, "clearcoat_roughness": 0.6})  # fmt: skip
+    rng = np.random.default_rng(6)
+    wi, wo = random_directions(rng, 3000), random_directions(rng, 3000)
+    forward = np.asarray(model.eval(params, wi, wo))
+    backward = np.asarray(model.eval(params, wo, wi))
+    w = (1.0 - np.linalg.norm(wi + wo, axis=1) / 2.0) ** 5
+    predicted = (w + coat_fresnel_np(wo[:, 2]) * (1 - w)) / (
+        w + coat_fresnel_np(wi[:, 2]) * (1 - w)
+    )
+    keep = backward[:, 0] > 1e-12
+    assert keep.mean() > 0.99
+    np.testing.assert_allclose(forward[keep, 0] / backward[keep, 0], predicted[keep], rtol=1e-9)
+    assert np.all(forward[:, 0] == forward[:, 2])
+    # the asymmetry is large where the cosines differ, and absent where they are equal
+    assert np.max(np.abs(predicted - 1.0)) > 1.0
+    same_cos = np.stack([-wi[:, 1], wi[:, 0], wi[:, 2]], axis=1)  # wi turned by 90 degrees
+    np.testing.assert_allclose(
+        model.eval(params, wi, same_cos), model.eval(params, same_cos, wi), rtol=1e-12
+    )
+
+
+def test_gltf_clearcoat_view_side_albedo_bounded_light_side_not():
+    """The specification's N.V coat Fresnel makes the view-side albedo a convex mix of two
+    albedos <= 1 (tested above), not the light-side one: a white metal (roughness 0.55) under
+    a full coat (clearcoat_roughness 0.3) lit at 89 degrees reflects more than it receives."""
+    model = MODELS["gltf-clearcoat"]
+    params = {"base_color": np.ones(3), "metallic": np.asarray(1.0),
+              "roughness": np.asarray(0.55), "clearcoat": np.asarray(1.0),
+              "clearcoat_roughness": np.asarray(0.3)}  # fmt: skip
+    assert model.is_physically_plausible(params)
+    grazing = np.radians(89.0)
+    coarse = {"n_theta": 300, "n_phi": 600}
+    assert np.all(directional_albedo(model, params, grazing, view_side=True, **coarse) <= 1.0)
+    assert np.all(directional_albedo(model, params, grazing, **coarse) > 1.08)
+
+
 EXTREMES = {
     "kd": [0.0, 1.0],
     "ks": [0.0, 1.0],
@@ -155,6 +249,8 @@ EXTREMES = {
     "metallic": [0.0, 1.0],
     "coat": [0.0, 1.0],
     "coat_roughness": [1e-4, 0.05, 1.0],
+    "clearcoat": [0.0, 1.0],
+    "clearcoat_roughness": [0.0, 0.05, 1.0],
 }
 
 
@@ -276,7 +372,8 @@ def test_model_validate_rejects_impossible_parameters(name):
     assert set(model.validate(good)) == set(model.parameter_names)
     bad_values = {"kd": -0.1, "ks": np.nan, "exponent": 0.5, "roughness": 0.0, "f0": 1.5,
                   "base_color": 1.5, "metallic": -0.1, "coat": -0.1,
-                  "coat_roughness": 0.0}  # fmt: skip
+                  "coat_roughness": 0.0, "clearcoat": 1.5,
+                  "clearcoat_roughness": -0.1}  # fmt: skip
     for p in model.parameters:
         with pytest.raises(InvalidParameterError, match=p.name):
             closed = p.name == "roughness" and not p.lower_open  # glTF: roughness 0 is valid
