@@ -199,3 +199,66 @@ def two_lobe_pdf(mi, p, wi, wo):
 
 def two_lobe_albedo(mi, p):
     return ggx_albedo(mi, p) + _coat_albedo(p)
+
+
+def _clearcoat_weight(p, cos_view):
+    """clearcoat F_c, F_c = 0.04 + 0.96 (1 - |N.V|)^5 of the camera-side cosine."""
+    import drjit as dr
+
+    s = dr.clip(1.0 - dr.abs(cos_view), 0.0, 1.0)
+    return p["clearcoat"] * (_DIELECTRIC_F0 + (1.0 - _DIELECTRIC_F0) * dr.power(s, 5))
+
+
+def _clearcoat_alpha(p):
+    import drjit as dr
+
+    return dr.maximum(p["clearcoat_roughness"] * p["clearcoat_roughness"], 1e-4)
+
+
+def clearcoat_f_r(mi, p, wi, wo):
+    """`brdf.gltf_clearcoat`: mix(gltf, V D(alpha_c), clearcoat F_c(wo.z)); `wo` is the view
+    (camera) direction, which the plugin takes from Mitsuba's ``si.wi``."""
+    import drjit as dr
+
+    weight = _clearcoat_weight(p, wo.z)
+    coat = ggx_lobe(dr, half_geometry(dr, wi, wo), _clearcoat_alpha(p))
+    return (1.0 - weight) * gltf_f_r(mi, p, wi, wo) + weight * coat
+
+
+def _clearcoat_mean(p):
+    """Hemispherical cosine-weighted mean of clearcoat F_c."""
+    return p["clearcoat"] * (_DIELECTRIC_F0 + (1.0 - _DIELECTRIC_F0) * SCHLICK_MEAN)
+
+
+def _clearcoat_base_share(mi, p):
+    """Probability of the base lobe among the base and coat lobes (by their albedo weights)."""
+    import drjit as dr
+
+    a_base = (1.0 - _clearcoat_mean(p)) * gltf_albedo(mi, p)
+    total = a_base + _clearcoat_mean(p)
+    return dr.select(total > 0, a_base / dr.select(total > 0, total, 1.0), 1.0)
+
+
+def clearcoat_sample(mi, p, wi, u2):
+    """The base (alpha = roughness^2) or the coat lobe (alpha_c), chosen with u2.x."""
+    import drjit as dr
+
+    t = _clearcoat_base_share(mi, p)
+    base = u2.x < t
+    u = dr.select(base, u2.x / dr.maximum(t, 1e-30), (u2.x - t) / dr.maximum(1.0 - t, 1e-30))
+    alpha = dr.select(base, gltf_alpha(p), _clearcoat_alpha(p))
+    return ggx_half_sample(mi, alpha, wi, mi.Point2f(dr.clip(u, 0.0, 1.0 - 1e-7), u2.y))
+
+
+def clearcoat_pdf(mi, p, wi, wo):
+    t = _clearcoat_base_share(mi, p)
+    base = ggx_half_pdf(mi, gltf_alpha(p), wi, wo)
+    return t * base + (1.0 - t) * ggx_half_pdf(mi, _clearcoat_alpha(p), wi, wo)
+
+
+def clearcoat_albedo(mi, p):
+    return (1.0 - _clearcoat_mean(p)) * gltf_albedo(mi, p) + _clearcoat_mean(p)
+
+
+def clearcoat_diffuse_albedo(mi, p):
+    return (1.0 - _clearcoat_mean(p)) * gltf_diffuse_albedo(mi, p)

@@ -4,11 +4,13 @@ Plugin names: ``brdf_<model>`` with ``-`` replaced by ``_`` (``brdf_lambert``, `
 ``brdf_blinn_phong``, ``brdf_torrance_sparrow``) and ``merl_table``. They exist only after
 `register_plugins()` (explicit, idempotent; `render` calls it).
 
-Conventions. Mitsuba's ``si.wi`` is the model's ``wi`` and Mitsuba's ``wo`` argument the
-model's ``wo``, the same mapping the virtual gonioreflectometer uses; every model is
-reciprocal, so this is also the physical assignment (Mitsuba's ``si.wi`` points to the
-camera). ``eval`` returns f_r * cos(theta_o), cos of Mitsuba's ``wo``, 0 when either
-direction is at or below the horizon (one-sided, front side only).
+Conventions. Mitsuba's ``si.wi`` points to the camera (the previous path vertex) and its
+``wo`` argument to the light, so ``eval`` computes the model's f_r(wi = Mitsuba's ``wo``,
+wo = ``si.wi``) * cos(theta of Mitsuba's ``wo``), 0 when either direction is at or below the
+horizon (one-sided, front side only). That is the physical assignment, the one the virtual
+gonioreflectometer (`scenes.gonio`) inverts; it matters for `gltf-clearcoat`, whose coat
+Fresnel reads the view direction only (the other models are reciprocal). Sampling draws
+Mitsuba's ``wo`` given ``si.wi``; lobes reflect ``si.wi`` about a sampled half vector.
 
 Sampling: with probability ``p_lobe = a_s / (a_d + a_s)`` the specular lobe is sampled,
 otherwise the cosine hemisphere. ``a_d = mean(kd)``; ``a_s = mean(ks)`` for Phong and
@@ -113,6 +115,13 @@ TWINS: Mapping[str, DrJitTwin] = {
         ggx_twins.gltf_albedo,
         ggx_twins.gltf_diffuse_albedo,
     ),
+    "gltf-clearcoat": DrJitTwin(
+        ggx_twins.clearcoat_f_r,
+        ggx_twins.clearcoat_sample,
+        ggx_twins.clearcoat_pdf,
+        ggx_twins.clearcoat_albedo,
+        ggx_twins.clearcoat_diffuse_albedo,
+    ),
     "ggx-two-lobe": DrJitTwin(
         ggx_twins.two_lobe_f_r,
         ggx_twins.two_lobe_sample,
@@ -208,7 +217,8 @@ def _plugin_classes():
         def eval_pdf(self, ctx, si, wo, active=True):
             wi = si.wi
             ok = active & (wi.z > 0) & (wo.z > 0)
-            value = self.twin.f_r(mi, self.params, wi, wo) * wo.z
+            # the model's wi is the light side (Mitsuba's wo), its wo the camera side (si.wi)
+            value = self.twin.f_r(mi, self.params, wo, wi) * wo.z
             pdf = self._pdf(wi, wo, self.lobe_probability())
             return dr.select(ok, value, 0.0), dr.select(ok, pdf, 0.0)
 

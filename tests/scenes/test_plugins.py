@@ -27,6 +27,8 @@ PARAMS = {
     "torrance-sparrow": {"kd": [0.2, 0.2, 0.3], "ks": [0.8, 0.7, 0.6], "roughness": 0.3, "f0": 0.5},
     "ggx": {"kd": [0.2, 0.2, 0.3], "ks": [0.8, 0.7, 0.6], "roughness": 0.3, "f0": [0.9, 0.5, 0.1]},
     "gltf": {"base_color": [0.9, 0.6, 0.3], "metallic": 0.4, "roughness": 0.5},
+    "gltf-clearcoat": {"base_color": [0.9, 0.6, 0.3], "metallic": 0.4, "roughness": 0.5,
+                       "clearcoat": 0.8, "clearcoat_roughness": 0.3},
     "ggx-two-lobe": {"kd": [0.2, 0.2, 0.3], "ks": [0.5, 0.4, 0.3], "roughness": 0.4,
                      "f0": [0.9, 0.5, 0.1], "coat": 0.3, "coat_roughness": 0.1},
 }  # fmt: skip
@@ -69,16 +71,18 @@ def test_register_plugins_idempotent(mi):
 def test_plugin_matches_jax_model(mi, model_name):
     """Dr.Jit twin vs JAX model, both float32, same directions: 1e-5 relative.
 
+    Mitsuba's ``si.wi`` is the camera side, the model's `wo`; Mitsuba's ``wo`` the light
+    side, the model's `wi` (this matters for gltf-clearcoat, which is not reciprocal).
     Near-zero values (lobe tails below 1e-5 of the maximum) are compared in absolute terms.
     """
     rng = np.random.default_rng(1)
-    wi, wo = random_directions(rng, 20000), random_directions(rng, 20000)
+    camera, light = random_directions(rng, 20000), random_directions(rng, 20000)
     model = MODELS[model_name]
     bsdf = mi.load_dict(model_bsdf_dict(model_name, PARAMS[model_name]))
-    value, _, _ = plugin_eval(mi, bsdf, wi, wo)
-    f_r = value / wo[:, 2:3]
+    value, _, _ = plugin_eval(mi, bsdf, camera, light)
+    f_r = value / light[:, 2:3]
     params = {k: jnp.asarray(v, jnp.float32) for k, v in PARAMS[model_name].items()}
-    expected = np.asarray(model.eval(params, jnp.asarray(wi), jnp.asarray(wo)))
+    expected = np.asarray(model.eval(params, jnp.asarray(light), jnp.asarray(camera)))
     scale = np.abs(expected).max()
     np.testing.assert_allclose(f_r, expected, rtol=1e-5, atol=1e-5 * scale)
 
@@ -147,6 +151,28 @@ def test_plugin_sampling_chi2(mi, model_name, theta_deg, tmp_path, monkeypatch):
     """Mitsuba's chi-square test of sampled directions against pdf (1% significance)."""
     bsdf = model_bsdf_dict(model_name, PARAMS[model_name])
     assert chi2_passes(mi, bsdf, bsdf, theta_deg, tmp_path, monkeypatch)
+
+
+def test_gonio_of_the_clearcoat_plugin_is_the_model_not_its_transpose(mi):
+    """The virtual gonioreflectometer (si.wi = view) measures f(wi, wo) of the plugin of a
+    model that is not reciprocal, and that differs from f(wo, wi) by far more than float32."""
+    from scenes.gonio import eval_bsdf
+
+    rng = np.random.default_rng(7)
+    wi, wo = random_directions(rng, 4000), random_directions(rng, 4000)
+    keep = (wi[:, 2] > 0.05) & (wo[:, 2] > 0.05)
+    wi, wo = wi[keep].astype(np.float64), wo[keep].astype(np.float64)
+    params = PARAMS["gltf-clearcoat"]
+    measured = eval_bsdf(model_bsdf_dict("gltf-clearcoat", params), wi, wo)
+    p = {k: jnp.asarray(v, jnp.float32) for k, v in params.items()}
+    model = MODELS["gltf-clearcoat"]
+    forward = np.asarray(model.eval(p, jnp.asarray(wi, jnp.float32), jnp.asarray(wo, jnp.float32)))
+    transposed = np.asarray(
+        model.eval(p, jnp.asarray(wo, jnp.float32), jnp.asarray(wi, jnp.float32))
+    )
+    scale = np.abs(forward).max()
+    np.testing.assert_allclose(measured, forward, rtol=1e-5, atol=1e-5 * scale)
+    assert np.max(np.abs(transposed / forward - 1.0)) > 0.1
 
 
 def test_chi2_rejects_mismatched_pdf(mi, tmp_path, monkeypatch):
