@@ -128,6 +128,22 @@ SNIPPETS: Mapping[str, str] = MappingProxyType(
     vec3 metal = (${base_color} + (vec3(1.0, 1.0, 1.0) - ${base_color}) * w) * specular;
     return (1.0 - ${metallic}) * dielectric + ${metallic} * metal;
 """,
+        "gltf-clearcoat": _HORIZON
+        + """\
+    // KHR_materials_clearcoat: mix(material, V D(clearcoat_roughness^2), clearcoat F_c),
+    // F_c = 0.04 + 0.96 (1 - N.V)^5 of the view direction wo; material as the gltf snippet.
+    float specular = brdf_ggx(wi, wo, max(${roughness} * ${roughness}, 1e-4));
+    float w = brdf_schlick(wi, wo);
+    float fresnel_d = 0.04 + 0.96 * w;
+    vec3 dielectric = (1.0 - fresnel_d) * ${base_color} / BRDF_PI
+        + vec3(fresnel_d * specular, fresnel_d * specular, fresnel_d * specular);
+    vec3 metal = (${base_color} + (vec3(1.0, 1.0, 1.0) - ${base_color}) * w) * specular;
+    vec3 material = (1.0 - ${metallic}) * dielectric + ${metallic} * metal;
+    float coat = brdf_ggx(wi, wo, max(${clearcoat_roughness} * ${clearcoat_roughness}, 1e-4));
+    float s = clamp(1.0 - wo.z, 0.0, 1.0);
+    float weight = ${clearcoat} * (0.04 + 0.96 * (s * s * s * s * s));
+    return (1.0 - weight) * material + vec3(weight * coat, weight * coat, weight * coat);
+""",
         "ggx-two-lobe": _HORIZON
         + """\
     float w = brdf_schlick(wi, wo);
