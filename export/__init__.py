@@ -119,7 +119,7 @@ FORMATS: Mapping[str, ExportFormat] = MappingProxyType(
                 (".gltf",),
                 "glTF 2.0 asset: the material on a UV sphere",
                 _gltf,
-                models=("gltf",),
+                models=("gltf", "gltf-clearcoat"),
             ),
         )
     }

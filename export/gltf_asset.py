@@ -2,7 +2,9 @@
 
 The material is `pbrMetallicRoughness` with the fitted base colour, metallic and roughness
 factors (the `gltf` model's parameters are the specification's, so an engine uses them
-unchanged). The sphere (radius 1, SPHERE_RINGS x SPHERE_SEGMENTS quads, positions and
+unchanged); a `gltf-clearcoat` record adds the `KHR_materials_clearcoat` extension with
+`clearcoatFactor` = clearcoat and `clearcoatRoughnessFactor` = clearcoat_roughness (listed in
+`extensionsUsed`, not `extensionsRequired`: a viewer without it still shows the base). The sphere (radius 1, SPHERE_RINGS x SPHERE_SEGMENTS quads, positions and
 normals float32, indices uint16) is in one embedded base64 buffer.
 """
 
@@ -18,7 +20,8 @@ import numpy as np
 
 from brdf import InvalidParameterError, get_model
 
-GLTF_MODELS = ("gltf",)
+GLTF_MODELS = ("gltf", "gltf-clearcoat")
+CLEARCOAT_EXTENSION = "KHR_materials_clearcoat"
 SPHERE_RINGS = 32
 SPHERE_SEGMENTS = 64
 _FLOAT, _USHORT = 5126, 5123
@@ -46,9 +49,9 @@ def uv_sphere(rings: int = SPHERE_RINGS, segments: int = SPHERE_SEGMENTS):
 
 
 def material_json(name: str, params: Mapping[str, np.ndarray]) -> dict:
-    """The glTF material of validated `gltf` parameters."""
+    """The glTF material of validated `gltf` or `gltf-clearcoat` parameters."""
     colour = [float(v) for v in params["base_color"]]
-    return {
+    material = {
         "name": name,
         "pbrMetallicRoughness": {
             "baseColorFactor": [*colour, 1.0],
@@ -56,15 +59,23 @@ def material_json(name: str, params: Mapping[str, np.ndarray]) -> dict:
             "roughnessFactor": float(params["roughness"]),
         },
     }
+    if "clearcoat" in params:
+        material["extensions"] = {
+            CLEARCOAT_EXTENSION: {
+                "clearcoatFactor": float(params["clearcoat"]),
+                "clearcoatRoughnessFactor": float(params["clearcoat_roughness"]),
+            }
+        }
+    return material
 
 
 def gltf_document(name: str, model_name: str, params: Mapping[str, object]) -> dict:
-    """The glTF 2.0 document (a dict) of a `gltf` record on a UV sphere."""
+    """The glTF 2.0 document (a dict) of a `gltf` or `gltf-clearcoat` record on a UV sphere."""
     model = get_model(model_name)
     if model.name not in GLTF_MODELS:
         raise InvalidParameterError(
-            f"the gltf export takes records of the gltf model only, not {model.name!r} "
-            "(fit with --models gltf)"
+            f"the gltf export takes records of the {' and '.join(GLTF_MODELS)} models only, "
+            f"not {model.name!r} (fit with --models gltf or --models gltf-clearcoat)"
         )
     positions, normals, indices = uv_sphere()
     blobs = [positions.tobytes(), normals.tobytes(), indices.tobytes()]
@@ -82,6 +93,8 @@ def gltf_document(name: str, model_name: str, params: Mapping[str, object]) -> d
         {"bufferView": 2, "componentType": _USHORT, "count": len(indices), "type": "SCALAR"},
     ]  # fmt: skip
     uri = "data:application/octet-stream;base64," + base64.b64encode(data).decode("ascii")
+    material = material_json(name, model.validate(params))
+    used = {"extensionsUsed": sorted(material["extensions"])} if "extensions" in material else {}
     return {
         "asset": {"version": "2.0", "generator": "brdf-fit export --format gltf"},
         "scene": 0,
@@ -89,10 +102,11 @@ def gltf_document(name: str, model_name: str, params: Mapping[str, object]) -> d
         "nodes": [{"mesh": 0, "name": name}],
         "meshes": [{"name": "sphere", "primitives": [{
             "attributes": {"POSITION": 0, "NORMAL": 1}, "indices": 2, "material": 0}]}],
-        "materials": [material_json(name, model.validate(params))],
+        "materials": [material],
         "accessors": accessors,
         "bufferViews": views,
         "buffers": [{"byteLength": len(data), "uri": uri}],
+        **used,
     }  # fmt: skip
 
 

@@ -22,6 +22,30 @@ RECORD = {
     "params": {"base_color": [0.96, 0.8, 0.34], "metallic": 1.0, "roughness": 0.22},
 }
 
+CLEARCOAT_RECORD = {
+    "material": "red-car-paint",
+    "model": "gltf-clearcoat",
+    "params": {"base_color": [0.62, 0.04, 0.03], "metallic": 0.35, "roughness": 0.41,
+               "clearcoat": 0.83, "clearcoat_roughness": 0.07},
+}  # fmt: skip
+
+
+def validate(path):
+    """The Khronos validator's report of `path` (needs node and `npm ci --prefix .`; it
+    fails, it does not skip, when they are missing)."""
+    node = shutil.which("node")
+    assert node and VALIDATOR.is_dir(), (
+        "the Khronos glTF-Validator is missing: run `npm ci --prefix .` (Debian: apt-get install "
+        "nodejs npm) in the repository"
+    )
+    run = subprocess.run(
+        [node, str(ROOT / "scripts" / "validate_gltf.js"), str(path)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    report = json.loads(run.stdout.splitlines()[0])
+    assert run.returncode == 0 and report["numErrors"] == 0, run.stdout + run.stderr
+    return report
+
 
 def test_gltf_export_writes_the_material_factors(tmp_path):
     (result,) = export_records([RECORD], "gltf", tmp_path)
@@ -54,16 +78,38 @@ def test_uv_sphere_is_closed_and_outward():
 def test_gltf_export_passes_the_khronos_validator(tmp_path):
     """Needs node and `npm ci --prefix <repository>` (package.json pins gltf-validator); it
     fails, it does not skip, when they are missing."""
-    node = shutil.which("node")
-    assert node and VALIDATOR.is_dir(), (
-        "the Khronos glTF-Validator is missing: run `npm ci --prefix .` (Debian: apt-get install "
-        "nodejs npm) in the repository"
-    )
     (result,) = export_records([RECORD], "gltf", tmp_path)
-    run = subprocess.run(
-        [node, str(ROOT / "scripts" / "validate_gltf.js"), str(result.paths[0])],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    report = json.loads(run.stdout.splitlines()[0])
-    assert run.returncode == 0 and report["numErrors"] == 0, run.stdout + run.stderr
+    report = validate(result.paths[0])
     assert report["numWarnings"] == 0, report["messages"]
+
+
+def test_gltf_clearcoat_export_writes_the_extension_and_passes_the_validator(tmp_path):
+    (result,) = export_records([CLEARCOAT_RECORD], "gltf", tmp_path)
+    document = json.loads(result.paths[0].read_text())
+    material = document["materials"][0]
+    params = CLEARCOAT_RECORD["params"]
+    assert material["pbrMetallicRoughness"] == {
+        "baseColorFactor": [*params["base_color"], 1.0], "metallicFactor": params["metallic"],
+        "roughnessFactor": params["roughness"]}  # fmt: skip
+    assert material["extensions"] == {"KHR_materials_clearcoat": {
+        "clearcoatFactor": params["clearcoat"],
+        "clearcoatRoughnessFactor": params["clearcoat_roughness"]}}  # fmt: skip
+    assert document["extensionsUsed"] == ["KHR_materials_clearcoat"]
+    assert "extensionsRequired" not in document
+    report = validate(result.paths[0])
+    assert report["numWarnings"] == 0, report["messages"]
+    # the validator knows the extension's schema: a factor out of [0, 1] is an error
+    material["extensions"]["KHR_materials_clearcoat"]["clearcoatFactor"] = 1.5
+    path = tmp_path / "broken.gltf"
+    path.write_text(json.dumps(document))
+    run = subprocess.run([shutil.which("node"), str(ROOT / "scripts" / "validate_gltf.js"),
+                          str(path)], capture_output=True, text=True, timeout=120)  # fmt: skip
+    broken = json.loads(run.stdout.splitlines()[0])
+    assert broken["numErrors"] == 1, broken
+    assert "clearcoatFactor" in broken["messages"][0]["pointer"], broken
+
+
+def test_plain_gltf_record_has_no_extensions(tmp_path):
+    (result,) = export_records([RECORD], "gltf", tmp_path)
+    document = json.loads(result.paths[0].read_text())
+    assert "extensions" not in document["materials"][0] and "extensionsUsed" not in document
