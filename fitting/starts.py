@@ -11,6 +11,8 @@ From the fitted samples alone (no randomness):
    exponent; -tan^2(theta_h) (Torrance-Sparrow, GGX), slope = 1/roughness^2 (GGX:
    2/alpha^2);
 4. ks from P and the lobe's peak value at that shape.
+gltf-clearcoat starts with that lobe as the coat (clearcoat 0.5, clearcoat_roughness
+sqrt(alpha)) over a base three times as wide (roughness sqrt(min(3 alpha, 0.9))).
 Values are clipped into safe ranges; a flat (lobe-free) data set gets a broad lobe and a
 small ks. Data sets larger than INIT_SAMPLES are read through a regular subsample (every
 k-th sample), which leaves the start's quality unchanged and its cost bounded.
@@ -26,8 +28,8 @@ import numpy as np
 from brdf import BRDFModel
 
 _SMALL_ALBEDO = 1e-3
-GGX_MODELS = ("ggx", "gltf", "ggx-two-lobe")
-ALPHA_SQUARED = ("gltf",)
+GGX_MODELS = ("ggx", "gltf", "gltf-clearcoat", "ggx-two-lobe")
+ALPHA_SQUARED = ("gltf", "gltf-clearcoat")
 """Models whose `roughness` is sqrt(alpha) (glTF's perceptual roughness)."""
 INIT_SAMPLES = 65536
 """At most about this many samples (a regular subsample) enter the start."""
@@ -113,6 +115,10 @@ def initial_params(
     if "base_color" in names:  # glTF: a dielectric start, base colour from the diffuse level
         params["base_color"] = np.clip(np.pi * diffuse / (1.0 - 0.04), 0.02, 1.0)
         params["metallic"] = np.asarray(0.5)
+    if "clearcoat" in names:  # the measured peak lobe as the coat, over a wider base
+        params["clearcoat"] = np.asarray(0.5)
+        params["clearcoat_roughness"] = np.asarray(np.sqrt(m))
+        params["roughness"] = np.asarray(np.sqrt(min(3.0 * m, 0.9)))
     for p in model.parameters:  # any other parameter: its documented default
         params.setdefault(p.name, np.full(p.shape, p.default))
     return params
@@ -140,8 +146,9 @@ def random_start(
         p = model.parameter(name)
         if name == "exponent":
             start[name] = np.asarray(10 ** rng.uniform(0.0, 5.0))
-        elif name == "roughness":
-            start[name] = np.asarray(10 ** rng.uniform(-2.3, 0.0))
+        elif name in ("roughness", "clearcoat_roughness"):
+            alpha = 10 ** rng.uniform(-2.3, 0.0)  # glTF's perceptual roughness is sqrt(alpha)
+            start[name] = np.asarray(np.sqrt(alpha) if model.name in ALPHA_SQUARED else alpha)
         elif name == "f0":
             start[name] = np.asarray(rng.uniform(0.02, 0.98, size=p.shape))
         elif p.colour:

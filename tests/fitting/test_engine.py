@@ -34,6 +34,13 @@ TRUTH = {
         "f0": (0.9, 0.5, 0.1),
     },
     "gltf": {"base_color": (0.9, 0.6, 0.3), "metallic": 0.3, "roughness": 0.4},
+    "gltf-clearcoat": {
+        "base_color": (0.9, 0.6, 0.3),
+        "metallic": 0.3,
+        "roughness": 0.5,
+        "clearcoat": 0.7,
+        "clearcoat_roughness": 0.15,
+    },
     "ggx-two-lobe": {
         "kd": (0.5, 0.3, 0.2),
         "ks": (0.2, 0.3, 0.4),
@@ -71,8 +78,10 @@ def close(result, truth, rtol):
 
 
 def test_models_without_separable_form_are_known():
-    """Those are fitted by the joint search through `model.eval` (no projection)."""
-    assert set(MODELS) - set(SEPARABLE_FORMS) == {"gltf", "ggx-two-lobe"}
+    """Those are fitted by the joint search through `model.eval` (no projection): glTF's
+    base colour enters through both the diffuse and the metal's Fresnel, and the clear coat
+    multiplies the whole base by 1 - clearcoat F_c (clearcoat times base colour)."""
+    assert set(MODELS) - set(SEPARABLE_FORMS) == {"gltf", "gltf-clearcoat", "ggx-two-lobe"}
 
 
 @pytest.mark.parametrize("name", list(SEPARABLE_FORMS))

@@ -107,3 +107,24 @@ def test_recovery_full_resolution_blinn_phong(directions, tmp_path):
     assert result.extra["n_samples"] > 500_000
     for k, err in relative_errors(result, truth).items():
         assert np.all(err <= 0.03), k
+
+
+CLEARCOAT = {"base_color": (0.8, 0.1, 0.05), "metallic": 0.2, "roughness": 0.45,
+             "clearcoat": 0.8, "clearcoat_roughness": 0.1}  # fmt: skip
+"""A red paint under a glossy coat (alpha 0.2 base, 0.01 coat)."""
+
+
+def test_recovery_gltf_clearcoat_through_merl_files(directions, tmp_path):
+    """A gltf-clearcoat table through the MERL writer and reader, every 6th cell per axis,
+    the data-driven start only: noiseless to 0.5 %, 2 % noise to 3 %, as the cases above.
+
+    The MERL grid folds phi_d into [0, pi), so a cell stores one of f(wi, wo) and f(wo, wi);
+    the table is written and fitted at the same (wi, wo) per cell (`grid_directions`), so
+    the non-reciprocal model is fitted on exactly the values it wrote."""
+    for noise, tolerance in ((0.0, 0.005), (0.02, 0.03)):
+        path = tmp_path / f"clearcoat-{noise}.binary"
+        write_merl(model_table("gltf-clearcoat", CLEARCOAT, directions, noise, seed=3), path)
+        result = fit("gltf-clearcoat", read_merl(path).to_samples(stride=6), restarts=0)
+        assert result.status == "converged", result.message
+        for k, err in relative_errors(result, CLEARCOAT).items():
+            assert np.all(err <= tolerance), f"{k}: true {CLEARCOAT[k]}, got {result.params[k]}"
