@@ -31,6 +31,8 @@ EXTREMES = {
     "metallic": [0.0, 1.0],
     "coat": [0.0, 1.0],
     "coat_roughness": [1e-4, 0.05, 1.0],
+    "clearcoat": [0.0, 1.0],
+    "clearcoat_roughness": [0.0, 1e-3, 1.0],
 }
 ELEVATIONS = (0.0, 1e-12, 1e-10, 1e-9, 1e-8, 1e-7, 3e-7, 1e-6, 1e-5, 1e-3, 0.1, 0.7, math.pi / 2)
 """Elevations above the horizon (rad) of the grazing direction of each pair."""
