@@ -13,6 +13,7 @@ box filter).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Mapping
@@ -95,15 +96,21 @@ def view_projection(camera, resolution: tuple[int, int]) -> np.ndarray:
 
 
 def scene_mesh(spec: SceneSpec, shading: str) -> tuple[np.ndarray, np.ndarray]:
-    """Triangle-list positions and normals (3F, 3) float32 of the scene's object.
+    """Triangle-list positions and normals (3F, 3) float32 of the scene's object, read-only
+    (built once per geometry and normal kind).
 
     Smooth normals are the sphere's (the unit position); `flat` shading and the
     ``lowpoly-flat`` scene use face normals.
     """
-    segments = SPHERE_SEGMENTS if spec.geometry == "sphere" else LOWPOLY_SEGMENTS
+    return _mesh(spec.geometry, shading == "flat" or spec.geometry == "lowpoly-flat")
+
+
+@functools.cache
+def _mesh(geometry: str, face_normals: bool) -> tuple[np.ndarray, np.ndarray]:
+    segments = SPHERE_SEGMENTS if geometry == "sphere" else LOWPOLY_SEGMENTS
     vertices, faces = uv_sphere(*segments)
     positions = vertices[faces.reshape(-1)].astype(np.float64)
-    if shading == "flat" or spec.geometry == "lowpoly-flat":
+    if face_normals:
         tri = positions.reshape(-1, 3, 3)
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         n /= np.linalg.norm(n, axis=-1, keepdims=True)
@@ -111,7 +118,10 @@ def scene_mesh(spec: SceneSpec, shading: str) -> tuple[np.ndarray, np.ndarray]:
         normals = np.repeat(n, 3, axis=0)
     else:
         normals = positions / np.linalg.norm(positions, axis=-1, keepdims=True)
-    return positions.astype(np.float32), normals.astype(np.float32)
+    mesh = positions.astype(np.float32), normals.astype(np.float32)
+    for array in mesh:
+        array.flags.writeable = False
+    return mesh
 
 
 # --- Programs ---------------------------------------------------------------------------------

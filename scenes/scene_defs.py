@@ -199,18 +199,17 @@ def uv_sphere(latitude_bands: int, longitude_segments: int) -> tuple[np.ndarray,
     phi = np.linspace(0.0, 2.0 * np.pi, longitude_segments, endpoint=False)
     t, p = np.meshgrid(theta, phi, indexing="ij")
     vertices = np.stack([np.sin(t) * np.cos(p), np.cos(t), np.sin(t) * np.sin(p)], axis=-1)
-    faces = []
-    for i in range(latitude_bands):
-        for j in range(longitude_segments):
-            a = i * longitude_segments + j
-            b = i * longitude_segments + (j + 1) % longitude_segments
-            c = a + longitude_segments
-            d = b + longitude_segments
-            if i > 0:
-                faces.append((a, b, c))
-            if i < latitude_bands - 1:
-                faces.append((b, d, c))
-    return vertices.reshape(-1, 3).astype(np.float32), np.asarray(faces, dtype=np.uint32)
+    i, j = np.meshgrid(np.arange(latitude_bands), np.arange(longitude_segments), indexing="ij")
+    a = i * longitude_segments + j
+    b = i * longitude_segments + (j + 1) % longitude_segments
+    c, d = a + longitude_segments, b + longitude_segments
+    # Per quad (band i, segment j), in that order: (a, b, c) unless at the top pole band,
+    # then (b, d, c) unless at the bottom one.
+    upper = np.stack([a, b, c], axis=-1)[..., None, :]
+    lower = np.stack([b, d, c], axis=-1)[..., None, :]
+    keep = np.stack([i > 0, i < latitude_bands - 1], axis=-1)
+    faces = np.concatenate([upper, lower], axis=-2)[keep]
+    return vertices.reshape(-1, 3).astype(np.float32), faces.astype(np.uint32)
 
 
 def lowpoly_mesh(bsdf: Mapping, *, face_normals: bool):
