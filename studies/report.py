@@ -61,6 +61,7 @@ from .report_model import (
     MaterialReport,
     Report,
     best_model,
+    loss_samples,
     metric_losses,
     package_versions,
 )
@@ -177,10 +178,11 @@ def _report_material(spec: str, plan: ReportPlan, out: Path, bar) -> MaterialRep
         )
 
     def fitting() -> None:
+        samples = loss_samples(data["samples"], grazing_cutoff_deg=plan.options.grazing_cutoff_deg)
         for model in plan.models:
             result = fit(model, data["samples"], plan.options, material=name)
             fits.append(result)
-            losses[result.model] = metric_losses(result.model, result.params, data["samples"])
+            losses[result.model] = metric_losses(result.model, result.params, samples)
 
     def plotting() -> None:
         figure_dir = out / "figures"

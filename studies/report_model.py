@@ -39,6 +39,9 @@ RENDER_STAGES = ("render", "realtime")
 REALTIME_SUPERSAMPLE = 2
 """The real-time image is drawn at 2 x 2 samples per pixel (box filtered, like Mitsuba's box
 pixel filter)."""
+ENGINE_MODELS: tuple[str, ...] = ("ggx", "gltf", "gltf-clearcoat", "ggx-two-lobe")
+"""The GGX models engines and interchange formats draw with (glTF 2.0, Unreal, Unity, Mitsuba's
+roughconductor/principled); the summary names the best of them for each family."""
 TIE_RTOL = 0.01
 """A cheaper model within this relative distance of the lowest loss is marked best instead."""
 VERSIONED_PACKAGES = ("brdf-fit", "mitsuba", "drjit", "jax", "jaxlib", "optimistix", "numpy")
@@ -127,15 +130,33 @@ def _jitted_losses(metrics: tuple[str, ...]):
     return jax.jit(losses)
 
 
+@dataclass(frozen=True)
+class LossSamples:
+    """The fitted samples of one data set as every metric reads them (`fitting.fitted_mask`):
+    directions (n, 3), measured f_r (3, n), cos(theta_i) and root weights
+    sqrt(w) / sqrt(3 sum w) (n,). Built once per data set by `loss_samples`."""
+
+    wi: np.ndarray
+    wo: np.ndarray
+    measured: np.ndarray
+    cos_i: np.ndarray
+    root_w: np.ndarray
+
+
+def loss_samples(samples, *, grazing_cutoff_deg: float = DEFAULT_GRAZING_CUTOFF_DEG) -> LossSamples:
+    mask = fitted_mask(samples, cutoff_deg=grazing_cutoff_deg)
+    wi, wo = np.asarray(samples.wi)[mask], np.asarray(samples.wo)[mask]
+    weight = np.asarray(samples.weights)[mask]
+    root_w = np.sqrt(weight) / math.sqrt(3.0 * weight.sum()) if weight.size else weight
+    measured = np.ascontiguousarray(np.asarray(samples.values)[mask].T)
+    return LossSamples(wi, wo, measured, np.ascontiguousarray(wi[:, 2]), root_w)
+
+
 def metric_losses(
-    model,
-    params: Mapping[str, object],
-    samples,
-    *,
-    metrics: Sequence[str] = METRICS,
-    grazing_cutoff_deg: float = DEFAULT_GRAZING_CUTOFF_DEG,
+    model, params: Mapping[str, object], data: LossSamples, *, metrics: Sequence[str] = METRICS
 ) -> dict[str, float]:
-    """Loss of `model` at `params` on `samples` under each metric (see `fitting.metrics`).
+    """Loss of `model` at `params` on `data` (`loss_samples`) under each metric (see
+    `fitting.metrics`).
 
     loss = sum over fitted samples and channels of r^2, r the metric's residual with root
     weights sqrt(w) / sqrt(3 sum w): the value `fit` minimises and reports for its metric.
@@ -143,15 +164,10 @@ def metric_losses(
     import jax
 
     metrics = tuple(check_metric(m) for m in metrics)
-    mask = fitted_mask(samples, cutoff_deg=grazing_cutoff_deg)
-    wi, wo = np.asarray(samples.wi)[mask], np.asarray(samples.wo)[mask]
-    measured = np.asarray(samples.values)[mask]
-    weight = np.asarray(samples.weights)[mask]
-    fitted = evaluate_model(model, params, wi, wo)
-    root_w = np.sqrt(weight) / math.sqrt(3.0 * weight.sum()) if weight.size else weight
+    fitted = evaluate_model(model, params, data.wi, data.wo)
     with jax.enable_x64(True):
         values = _jitted_losses(metrics)(
-            np.ascontiguousarray(measured.T), np.ascontiguousarray(fitted.T), wi[:, 2], root_w
+            data.measured, np.ascontiguousarray(fitted.T), data.cos_i, data.root_w
         )
     return {m: float(v) for m, v in zip(metrics, np.asarray(values), strict=True)}
 

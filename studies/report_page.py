@@ -13,7 +13,7 @@ from brdf.registry import MODELS
 from fitting.metrics import METRICS
 
 from .page import Heading, Image, Paragraph, Preformatted, Table
-from .report_model import STAGES, TIE_RTOL, MaterialReport
+from .report_model import ENGINE_MODELS, STAGES, TIE_RTOL, MaterialReport, best_model
 
 
 def _fmt(x: object, spec: str = ".4g") -> str:
@@ -42,6 +42,20 @@ def _best_render_model(material: MaterialReport, scene: str) -> str | None:
     return min(scored)[2] if scored else None
 
 
+def _fit_text(material: MaterialReport, fit, scenes: Sequence[str]) -> str:
+    text = f"{fit.model} (relative error {fit.relative_error:.1%}"
+    if scenes and (p := _psnr_of(material, fit.model, scenes[0])) is not None:
+        text += f", {p:.1f} dB in {scenes[0]}"
+    return text + ")"
+
+
+def _engine_fit(material: MaterialReport):
+    """The best usable fit among the engine models (`ENGINE_MODELS`), ties to the cheaper."""
+    engine = [f for f in material.fits if f.model in ENGINE_MODELS]
+    name = best_model(engine)
+    return next((f for f in engine if f.model == name), None)
+
+
 def summary_text(materials: Sequence[MaterialReport], *, metric: str, scenes: Sequence[str]) -> str:
     """One paragraph, written from the numbers: which model fits which family best."""
     fitted = [m for m in materials if m.best_model is not None]
@@ -61,11 +75,18 @@ def summary_text(materials: Sequence[MaterialReport], *, metric: str, scenes: Se
     families = []
     for m in fitted:
         best = next(f for f in m.fits if f.model == m.best_model)
-        text = f"{m.family} ({m.material}): {best.model}, relative error {best.relative_error:.1%}"
-        if scenes and (p := _psnr_of(m, best.model, scenes[0])) is not None:
-            text += f", {p:.1f} dB in {scenes[0]}"
+        text = f"{m.family} ({m.material}): take {_fit_text(m, best, scenes)}"
+        engine = _engine_fit(m)
+        if engine is not None and engine is not best:
+            text += f"; for an engine, {_fit_text(m, engine, scenes)}"
         families.append(text)
     sentences.append("By family: " + "; ".join(families) + ".")
+    if not any(f.model in ENGINE_MODELS for m in fitted for f in m.fits):
+        sentences.append(
+            "No engine model was fitted: add --models "
+            + ",".join(ENGINE_MODELS[:2])
+            + " for the GGX parameters engines and glTF use."
+        )
     if scenes:
         scene = scenes[0]
         rendered = [m for m in fitted if _best_render_model(m, scene) is not None]

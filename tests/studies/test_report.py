@@ -128,3 +128,40 @@ def test_best_model_prefers_the_cheaper_model_within_the_tie_tolerance():
     assert best_model([fit("lambert", 1.5), fit("torrance-sparrow", 1.0)]) == "torrance-sparrow"
     assert best_model([fit("phong", 0.1, "failed"), fit("blinn-phong", 1.0)]) == "blinn-phong"
     assert best_model([fit("phong", 0.1, "failed")]) is None
+
+
+def _material(name, family, losses, psnr=None):
+    """A MaterialReport with fits of the given model -> loss (relative error = loss)."""
+    from studies.report_model import MaterialReport
+
+    fits = tuple(
+        SimpleNamespace(model=m, loss=v, relative_error=v, status="converged")
+        for m, v in losses.items()
+    )
+    errors = tuple(
+        {"model": m, "scene": "three-lights", "psnr": p} for m, p in (psnr or {}).items()
+    )
+    return MaterialReport(name, family, "", fits, render_errors=errors)
+
+
+def test_summary_takes_a_model_per_family_and_names_the_best_engine_model():
+    from studies.report_page import summary_text
+
+    metal = _material("gold", "metal", {"torrance-sparrow": 0.14, "ggx": 0.007, "gltf": 0.05},
+                      psnr={"ggx": 61.0})  # fmt: skip
+    plastic = _material(
+        "red-plastic", "plastic", {"blinn-phong": 0.02, "ggx": 0.0201, "gltf": 0.03}
+    )
+    text = summary_text([metal, plastic], metric="ngan", scenes=["three-lights"])
+    assert "metal (gold): take ggx (relative error 0.7%, 61.0 dB in three-lights)" in text
+    assert "for an engine" not in text.split("metal (gold)")[1].split(";")[0]
+    # blinn-phong is cheaper than ggx and within the tie tolerance: taken, ggx named for engines
+    assert (
+        "plastic (red-plastic): take blinn-phong (relative error 2.0%); for an engine, ggx" in text
+    )
+    assert "No engine model was fitted" not in text
+
+    classic = _material("chrome", "near-mirror", {"phong": 0.3, "torrance-sparrow": 0.2})
+    text = summary_text([classic], metric="ngan", scenes=[])
+    assert "near-mirror (chrome): take torrance-sparrow (relative error 20.0%)" in text
+    assert "No engine model was fitted: add --models ggx,gltf" in text
