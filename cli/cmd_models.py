@@ -13,9 +13,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from brdf import MODELS
 
+    width = max(len(p.name) for m in MODELS.values() for p in m.parameters)
     for model in MODELS.values():
         print(f"{model.name}: {model.formula}")
         for p in model.parameters:
             kind = "RGB" if p.colour else "scalar"
-            print(f"    {p.name:<10} {kind:<6} {p.range_text():<14} {p.description}")
+            print(f"    {p.name:<{width}} {kind:<6} {p.range_text():<14} {p.description}")
     return 0

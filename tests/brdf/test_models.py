@@ -52,10 +52,8 @@ NOT_RECIPROCAL = {
 """Models exempt from the reciprocity test, with the reason."""
 
 
-@pytest.mark.parametrize("name", MODEL_NAMES)
+@pytest.mark.parametrize("name", [n for n in MODEL_NAMES if n not in NOT_RECIPROCAL])
 def test_model_reciprocity(name):
-    if name in NOT_RECIPROCAL:
-        pytest.skip(NOT_RECIPROCAL[name])
     model = MODELS[name]
     rng = np.random.default_rng(1)
     wi, wo = random_directions(rng, 2000), random_directions(rng, 2000)
