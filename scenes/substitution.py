@@ -1,7 +1,7 @@
 """The in-scene error of replacing the toolkit's exact plugin by the closest built-in BSDF.
 
 `measure_substitution(record)` renders the record's exact plugin (``brdf_<model>``) and each
-built-in candidate of `export.mitsuba_xml.builtin_candidates` in the given scenes, with the
+built-in candidate of `export.mitsuba_builtin.builtin_candidates` in the given scenes, with the
 same seed, spp and resolution, and compares each candidate's image with the plugin's
 (`scenes.images.image_errors`: relative L2 and PSNR, peak = the plugin image's maximum). The
 candidate with the lowest mean relative L2 over the scenes is chosen; `Substitution.measured`
@@ -35,7 +35,8 @@ import numpy as np
 from brdf.errors import DataFormatError
 from brdf.outputs import json_number
 from brdf.registry import get_model
-from export.mitsuba_xml import BuiltinCandidate, MeasuredSubstitution, builtin_candidates
+from export.mitsuba_builtin import BuiltinCandidate, builtin_candidates
+from export.mitsuba_xml import MeasuredSubstitution
 
 from .images import image_errors
 from .plugins import model_bsdf_dict

@@ -14,15 +14,14 @@ from fitted_examples import fitted
 from brdf import InvalidParameterError
 from cli import main
 from export import export_records
-from export.mitsuba_xml import (
+from export.mitsuba_builtin import (
     IOR_RULES,
     builtin_candidates,
     conductor_fresnel,
-    dict_xml,
     fresnel_mismatch,
     principled_dict,
-    write_mitsuba,
 )
+from export.mitsuba_xml import dict_xml, write_mitsuba
 
 SMALL = {"spp": 4, "resolution": (32, 32), "seed": 0}
 GOLD_GGX = {  # the catalog gold's ggx fit (stride 4): blue ks above 1
@@ -247,6 +246,6 @@ def test_a_black_ggx_is_a_black_diffuse_and_the_coat_keeps_only_principled():
     assert candidate.bsdf == {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0] * 3}}
     coated = {"base_color": [0.8] * 3, "metallic": 0.0, "roughness": 0.4, "clearcoat": 0.5,
               "clearcoat_roughness": 0.1}  # fmt: skip
-    from export.mitsuba_xml import _gltf
+    from export.mitsuba_builtin import _gltf
 
     assert [c.label for c in _gltf(coated)] == ["principled"]
