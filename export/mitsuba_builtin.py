@@ -1,8 +1,7 @@
 """The closest built-in Mitsuba BSDF of a fitted record: the candidate substitutions.
 
-For ``ggx``, ``gltf`` and ``ggx-two-lobe`` (and a ``gltf-clearcoat``
-parameter set, once such a model exists) the file also carries the closest *built-in*
-Mitsuba BSDF, which stock Mitsuba loads without the toolkit. It is not exact, so
+For ``ggx``, ``gltf``, ``gltf-clearcoat`` and ``ggx-two-lobe`` the file also carries the
+closest *built-in* Mitsuba BSDF, which stock Mitsuba loads without the toolkit. It is not exact, so
 `builtin_candidates` lists the candidate substitutions and ``scenes.substitution`` renders
 them against the plugin and keeps the one with the lower in-scene error:
 
@@ -22,10 +21,11 @@ them against the plugin and keeps the one with the lower in-scene error:
   (f0 = base_color, as for ggx) with weight = metallic.
 - ``ggx-two-lobe`` -> the ``ggx`` substitution plus the coat as a second ``roughconductor``
   (alpha = coat_roughness, F0 0.04), three terms in nested ``blendbsdf``.
-- glTF clear coat (``clearcoat``, ``clearcoat_roughness`` in the parameters) -> principled's
-  ``clearcoat`` = min(1, 4 clearcoat) (principled scales its coat by 1/4) and
-  ``clearcoat_gloss`` from GTR1's alpha = lerp(0.1, 0.001, gloss) = clearcoat_roughness^2
-  (clamped to [0.001, 0.1]); principled does not darken the base under the coat.
+- ``gltf-clearcoat`` -> ``principled`` with its own coat: ``clearcoat`` = min(1, 4 clearcoat)
+  (principled scales its coat by 1/4) and ``clearcoat_gloss`` from GTR1's alpha =
+  lerp(0.1, 0.001, gloss) = clearcoat_roughness^2 (clamped to [0.001, 0.1]); GTR1's long
+  tail is not GGX's, so the other candidate, ``principled+ggx-coat``, blends principled
+  without a coat with a GGX ``roughconductor`` coat (F0 0.04; see `_gltf_clearcoat`).
 
 A blend of terms with reflectances r_i (max over RGB m_i) uses weights m_i / T, T = sum m_i,
 and reflectances r_i T / m_i, all <= 1 when T <= 1. A fit with T > 1 (fitted ggx often has a
@@ -309,8 +309,6 @@ def _gltf(p: Mapping) -> list[BuiltinCandidate]:
     principled = BuiltinCandidate(
         "principled", "principled", principled_dict(p), "specular 0.5 (eta 1.5, F0 0.04)"
     )
-    if float(p.get("clearcoat", 0.0)) > 0.0:
-        return [principled]  # the plastic+conductor blend has no coat
     return [
         principled,
         BuiltinCandidate(
@@ -318,6 +316,35 @@ def _gltf(p: Mapping) -> list[BuiltinCandidate]:
             "+".join(_plugins(blend)),
             blend,
             "weight = metallic, alpha = roughness^2, conductor f0 = base_color",
+        ),
+    ]
+
+
+def _gltf_clearcoat(p: Mapping) -> list[BuiltinCandidate]:
+    """principled with its own coat (GTR1, Smith alpha 0.25), and principled without a coat
+    blended with a GGX coat: roughconductor (alpha_c = clearcoat_roughness^2, F0 0.04) of
+    weight w = 0.04 clearcoat and reflectance clearcoat / w (unbounded), so the coat adds
+    clearcoat F D G and the base is darkened by 1 - 0.04 clearcoat, the specification's
+    1 - clearcoat F_c at normal incidence."""
+    coated = BuiltinCandidate(
+        "principled", "principled", principled_dict(p),
+        "specular 0.5 (eta 1.5, F0 0.04); clearcoat = 4 clearcoat, GTR1 gloss of alpha_c",
+    )  # fmt: skip
+    clearcoat = float(p["clearcoat"])
+    if clearcoat <= 0.0:
+        return [coated]
+    base = principled_dict({k: p[k] for k in ("base_color", "metallic", "roughness")})
+    weight = DIELECTRIC_F0 * clearcoat
+    alpha_c = max(float(p["clearcoat_roughness"]) ** 2, 1e-4)
+    coat = _conductor(alpha_c, DIELECTRIC_F0, np.full(3, clearcoat / weight), "schlick-fit")
+    blend = {"type": "blendbsdf", "weight": weight, "a": base, "b": coat}
+    return [
+        coated,
+        _candidate(
+            "principled+ggx-coat",
+            blend,
+            "principled (no coat) and a roughconductor coat (alpha_c = clearcoat_roughness^2, "
+            "F0 0.04), blend weight 0.04 clearcoat",
         ),
     ]
 
@@ -330,8 +357,10 @@ def _plugins(bsdf: Mapping) -> list[str]:
     return sorted(names, key=lambda name: name == "diffuse")
 
 
-_BUILDERS = {"ggx": _ggx, "gltf": _gltf, "ggx-two-lobe": _ggx_two_lobe, "gltf-clearcoat": _gltf}
-"""Model name -> candidate builder (``gltf-clearcoat`` takes effect once that model exists)."""
+_BUILDERS = {
+    "ggx": _ggx, "gltf": _gltf, "ggx-two-lobe": _ggx_two_lobe, "gltf-clearcoat": _gltf_clearcoat,
+}  # fmt: skip
+"""Model name -> candidate builder."""
 
 
 def builtin_candidates(

@@ -168,6 +168,19 @@ def test_substitution_error_is_small_for_a_conductor_and_large_for_a_mismatch():
     assert near.measured.errors[0][0] == "three-lights"
 
 
+def test_a_glTF_clear_coat_is_closer_as_a_ggx_coat_than_as_principled_s_own():
+    from scenes import RenderSettings
+    from scenes.substitution import measure_substitution
+
+    params = {"base_color": [0.6, 0.35, 0.08], "metallic": 0.9, "roughness": 0.45,
+              "clearcoat": 0.8, "clearcoat_roughness": 0.12}  # fmt: skip
+    record = {"material": "paint", "model": "gltf-clearcoat", "params": params}
+    found = measure_substitution(record, ("three-lights",), settings=RenderSettings(**SMALL))
+    l2 = {label: errors[0]["relative_l2"] for label, errors in found.candidates.items()}
+    assert found.chosen.label == "principled+ggx-coat"
+    assert l2["principled+ggx-coat"] < 0.1 < l2["principled"]  # GTR1's tail is not GGX's
+
+
 def write_params(tmp_path, records) -> str:
     """A params.json of `records` with the fields `fitting.read_params` requires."""
     fit = {"metric": "ngan", "loss": 0.0, "rmse": 0.0, "iterations": 1, "time_s": 0.0,
@@ -246,6 +259,5 @@ def test_a_black_ggx_is_a_black_diffuse_and_the_coat_keeps_only_principled():
     assert candidate.bsdf == {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0] * 3}}
     coated = {"base_color": [0.8] * 3, "metallic": 0.0, "roughness": 0.4, "clearcoat": 0.5,
               "clearcoat_roughness": 0.1}  # fmt: skip
-    from export.mitsuba_builtin import _gltf
-
-    assert [c.label for c in _gltf(coated)] == ["principled"]
+    labels = [c.label for c in builtin_candidates("gltf-clearcoat", coated)[0]]
+    assert labels == ["principled", "principled+ggx-coat"]
