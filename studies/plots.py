@@ -118,8 +118,9 @@ def plot_lobe(
         ax.yaxis.set_major_locator(MaxNLocator(4))
     ax.tick_params(axis="y", labelsize=6)
     ax.tick_params(axis="x", labelsize=7)
+    # a fixed y: matplotlib's automatic title placement measures every tick label (slow)
     ax.set_title(
-        title if title is not None else f"theta_i = {theta_i_deg:g} deg", fontsize=9, pad=2
+        title if title is not None else f"theta_i = {theta_i_deg:g} deg", fontsize=9, y=0.9
     )
     return ax
 
@@ -190,5 +191,5 @@ def plot_slice(
     ax.tick_params(labelsize=7)
     ax.set_xlabel("theta_d (deg)", fontsize=7)
     ax.set_ylabel("theta_h (deg)", fontsize=7)
-    ax.set_title(title, fontsize=9)
+    ax.set_title(title, fontsize=9, y=1.0)  # fixed y: no search over the tick labels
     return ax

@@ -36,11 +36,12 @@ def lobe_figure(table, fits: Sequence, *, scale: str = "both", title: str = ""):
         raise InvalidParameterError(f"lobe scale {scale!r} (choose from {', '.join(LOBE_SCALES)})")
     rows = ("linear", "log") if scale == "both" else (scale,)
     angles = plots.LOBE_INCIDENCE_DEG
-    height = 2.7 * len(rows) + 0.6
+    height = 2.2 * len(rows) + 0.9
     fig = Figure(figsize=(3.1 * len(angles), height))
     axes = fig.subplots(len(rows), len(angles), subplot_kw={"projection": "polar"}, squeeze=False)
-    fig.subplots_adjust(left=0.03, right=0.97, bottom=0.5 / height, top=1.0 - 0.75 / height,
-                        wspace=0.3, hspace=0.45)  # fmt: skip
+    # half discs: each polar axes box is square, its upper half drawn
+    fig.subplots_adjust(left=0.03, right=0.97, bottom=-0.55 / height, top=1.0 + 0.05 / height,
+                        wspace=0.3, hspace=-0.35)  # fmt: skip
     for col, theta_i in enumerate(angles):
         theta_o, wi, wo = plots.incidence_plane_directions(theta_i)
         cos_i = wi[:, 2]
