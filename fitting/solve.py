@@ -253,7 +253,9 @@ def _lowered(kind: str, problem: Problem, a, b, signatures: tuple, x64: bool, di
         return fn.lower(a, b)
     exported = trace_cache.load(directory, key)
     if exported is None:
-        exported = jax.export.export(fn)(a, b)
+        exported = trace_cache.export(fn, a, b)
+        if exported is None:
+            return fn.lower(a, b)
         trace_cache.store(directory, key, exported)
     return jax.jit(exported.call).lower(a, b)
 

@@ -83,6 +83,23 @@ def _register_results() -> None:
     )  # fmt: skip
 
 
+LAPACK_WITHOUT_GUARANTEE = ("lapack_sormqr_ffi", "lapack_dormqr_ffi")
+"""CPU custom calls the solvers use (QR in Levenberg-Marquardt's linear solve) that
+`jax.export` does not list as stable across jaxlib versions; safe here, the key holds the
+jaxlib version."""
+
+
+def export(fn, a, b):
+    """`jax.export.export(fn)(a, b)`, or None when the solver cannot be exported."""
+    from jax import export as jax_export
+
+    checks = [jax_export.DisabledSafetyCheck.custom_call(t) for t in LAPACK_WITHOUT_GUARANTEE]
+    try:
+        return jax_export.export(fn, disabled_checks=checks)(a, b)
+    except Exception:  # an unexportable solver is traced every time, as without this cache
+        return None
+
+
 def load(directory: Path, key: str):
     """The deserialised `jax.export.Exported` stored under `key`, or None."""
     from jax import export

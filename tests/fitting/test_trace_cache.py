@@ -53,7 +53,7 @@ def test_stored_solver_gives_the_traced_fit_and_a_broken_file_is_replaced(traced
         raise AssertionError("traced although the solver was stored")
 
     with monkeypatch.context() as patch:
-        patch.setattr(solve.jax.export, "export", no_tracing)
+        patch.setattr(trace_cache, "export", no_tracing)
         solve._compiled.cache_clear()
         assert _fit() == uncached
     for path in stored:
@@ -76,3 +76,23 @@ def solve_config():
     from fitting.solvers import SolverConfig
 
     return SolverConfig()
+
+
+def test_a_solver_with_lineax_qr_is_exported():
+    """Levenberg-Marquardt's QR solve lowers to LAPACK ormqr, which jax.export does not list
+    as stable; the cache allows it (its key holds the jaxlib version)."""
+    import jax
+    import jax.numpy as jnp
+    import lineax as lx
+
+    def solve_qr(a, b):
+        return lx.linear_solve(lx.MatrixLinearOperator(a), b, solver=lx.QR(), throw=False).value
+
+    a = jax.ShapeDtypeStruct((6, 3), jnp.float32)
+    b = jax.ShapeDtypeStruct((6,), jnp.float32)
+    exported = trace_cache.export(jax.jit(solve_qr), a, b)
+    assert exported is not None
+    assert "ormqr" in exported.mlir_module()
+    matrix = np.arange(18.0, dtype=np.float32).reshape(6, 3) ** 0.5
+    rhs = np.linspace(0.0, 1.0, 6, dtype=np.float32)
+    np.testing.assert_allclose(exported.call(matrix, rhs), solve_qr(matrix, rhs), rtol=1e-6)
