@@ -46,6 +46,7 @@ from .merl_grid import (  # noqa: F401  (re-exported: the grid belongs to the fo
     grid_directions,
     half_diff_angles,
     merl_indices,
+    shared_cell_weights,
 )
 from .outputs import check_output_file, replace_together
 from .samples import MAX_REFLECTANCE, Samples, metadata_json
@@ -113,9 +114,10 @@ class MERLTable:
             raise InvalidParameterError(f"stride: {stride!r}, expected an integer >= 1")
         wi, wo = grid_directions(position)
         step = slice(None, None, int(stride))
-        weights = cell_weights()
-        for axis, n in enumerate(MERL_SHAPE):
-            weights = np.add.reduceat(weights, np.arange(0, n, stride), axis=axis)
+        weights = shared_cell_weights()  # read-only, shared by every table at stride 1
+        if stride > 1:
+            for axis, n in enumerate(MERL_SHAPE):
+                weights = np.add.reduceat(weights, np.arange(0, n, stride), axis=axis)
         metadata = dict(self.metadata)
         metadata.update(
             bin_position=position, assumed_bin_position=position, stride=int(stride), grid="merl"

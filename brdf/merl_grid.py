@@ -98,7 +98,35 @@ def _grid_directions(bin_position: str) -> tuple[np.ndarray, np.ndarray]:
     )
     for a in (wi, wo):
         a.setflags(write=False)
+    _COMPUTED[bin_position] = (wi, wo)
     return wi, wo
+
+
+_COMPUTED: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+"""The grids `grid_directions` has computed (kept for the life of the process)."""
+
+
+def _views(a: object, shared: np.ndarray, shape: tuple[int, ...]) -> bool:
+    """`a` is a read-only float64 C-order view of all of `shared`, of shape `shape`."""
+    return (
+        isinstance(a, np.ndarray)
+        and not a.flags.writeable
+        and a.dtype == np.float64
+        and a.shape == shape
+        and a.flags.c_contiguous
+        and a.ctypes.data == shared.ctypes.data
+    )
+
+
+def grid_position_of(wi: object, wo: object) -> str | None:
+    """The bin position whose full cached grid `wi` and `wo` (N_CELLS, 3) are, in cell order
+    (read-only views of `grid_directions`' arrays, as `MERLTable.to_samples` gives at
+    stride 1), or None. Lets a fit reuse what it derived from the grid once, for every table
+    of the same grid; copies and subsets are never recognised."""
+    for position, (grid_wi, grid_wo) in list(_COMPUTED.items()):
+        if _views(wi, grid_wi, (N_CELLS, 3)) and _views(wo, grid_wo, (N_CELLS, 3)):
+            return position
+    return None
 
 
 def half_diff_angles(
@@ -154,3 +182,17 @@ def cell_weights() -> np.ndarray:
     d_phi = math.pi / n_p
     w = 2.0 * math.pi * PHI_FOLD * 4.0 * band_h[:, None, None] * band_d[None, :, None] * d_phi
     return np.broadcast_to(w, MERL_SHAPE).copy()
+
+
+@functools.lru_cache(maxsize=1)
+def shared_cell_weights() -> np.ndarray:
+    """`cell_weights` as one read-only array computed once (what `MERLTable.to_samples`
+    gives at stride 1, so that fits can recognise it with `is_shared_cell_weights`)."""
+    weights = cell_weights()
+    weights.setflags(write=False)
+    return weights
+
+
+def is_shared_cell_weights(weights: object) -> bool:
+    """`weights` is a read-only view of all of `shared_cell_weights`, flattened in cell order."""
+    return _views(weights, shared_cell_weights(), (N_CELLS,))

@@ -101,39 +101,47 @@ def _hashed_group_ids(bits: np.ndarray, limit: int) -> tuple[np.ndarray, np.ndar
     return group, first
 
 
-def merge_rows(form: SeparableForm, features: Mapping, a, ya, energy: float) -> dict | None:
-    """Merge samples that share the lobe's group features, exactly.
+def group_rows(form: SeparableForm, features: Mapping) -> Groups | None:
+    """The groups of rows that share the lobe's group features, or None when they do not
+    merge: a form with three linear columns (a Fresnel split, GGX: its columns a L and
+    a w L do not share one scale per group, so there is no 2-row merge), or more than one
+    group per 8 rows (merging would not shrink the data 4 times)."""
+    if form.fresnel is not None or form.core is None:
+        return None
+    keys = np.stack([np.asarray(features[k], dtype=np.float64) for k in form.group_features], 1)
+    return _group_ids(keys, limit=len(keys) // 8)
+
+
+def _group_totals(groups: Groups, u: np.ndarray, ya: np.ndarray) -> np.ndarray:
+    """(3, m) sums over each group of u * ya_c, one channel at a time (no (3, N) temporary)."""
+    return np.stack([groups.totals(u * channel)[0] for channel in ya])
+
+
+def merge_rows(
+    form: SeparableForm, features: Mapping, a, ya, energy: float, groups: Groups
+) -> dict:
+    """Merge the rows of each of `groups` (`group_rows`), exactly.
 
     Within a group the residual is t - kd/pi u1 - ks core u2 with u1 = a, u2 = a * scale
     (t = a y per channel). Projecting onto an orthonormal basis of span(u1, u2), from the
     2 x 2 Gram matrix G = V diag(lam) V^T (rows R = sqrt(lam) V^T, targets
     z = lam^-1/2 V^T U^T t), keeps the loss up to a constant and its gradient and
-    Gauss-Newton matrix exactly. Returns None unless merging shrinks the data 4 times, and
-    always for a form with three linear columns (a Fresnel split, GGX): its columns a L and
-    a w L do not share one scale per group, so there is no such 2-row merge.
+    Gauss-Newton matrix exactly.
     """
-    if form.fresnel is not None or form.core is None:
-        return None
-    keys = np.stack([np.asarray(features[k], dtype=np.float64) for k in form.group_features], 1)
-    groups = _group_ids(keys, limit=len(a) // 8)
-    if groups is None:
-        return None
     first = groups.first
     m = len(groups)
     gram = np.empty((m, 2, 2))
     if form.log_scale is None:  # u2 = u1: every sum over u2 repeats one over u1
-        sums = groups.totals(np.vstack([a * a, a * ya]))
-        gram[:] = sums[0][:, None, None]
-        h = sums[1:][:, :, None].repeat(2, axis=2)  # (3, m, 2)
+        gram[:] = groups.totals(a * a)[0][:, None, None]
+        h = _group_totals(groups, a, ya)[:, :, None].repeat(2, axis=2)  # (3, m, 2)
     else:
         log_scale = features[form.log_scale]
         finite = np.isfinite(log_scale)
         u2 = a * np.where(finite, np.exp(np.where(finite, log_scale, 0.0)), 0.0)
-        sums = groups.totals(np.vstack([a * a, a * u2, u2 * u2, a * ya, u2 * ya]))
-        gram[:, 0, 0] = sums[0]
-        gram[:, 0, 1] = gram[:, 1, 0] = sums[1]
-        gram[:, 1, 1] = sums[2]
-        h = np.stack([sums[3:6], sums[6:9]], axis=-1)  # (3, m, 2)
+        gram[:, 0, 0] = groups.totals(a * a)[0]
+        gram[:, 0, 1] = gram[:, 1, 0] = groups.totals(a * u2)[0]
+        gram[:, 1, 1] = groups.totals(u2 * u2)[0]
+        h = np.stack([_group_totals(groups, a, ya), _group_totals(groups, u2, ya)], axis=-1)
     lam, vec = np.linalg.eigh(gram)  # vec[:, :, i] is the eigenvector of lam[:, i]
     keep = lam > 1e-13 * np.maximum(lam.max(axis=1, keepdims=True), 1e-300)
     root = np.sqrt(np.where(keep, lam, 0.0))

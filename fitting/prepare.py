@@ -8,21 +8,38 @@ share one compiled solver.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import jax
 import numpy as np
 
 from brdf.errors import FitError, InvalidParameterError
+from brdf.merl_grid import grid_position_of, is_shared_cell_weights
 
-from .merge import merge_rows
+from .merge import group_rows, merge_rows
 from .metrics import DEFAULT_GRAZING_CUTOFF_DEG
 from .problem import Problem
 
+if TYPE_CHECKING:
+    from .grid import GridGeometry
+
 PAD_BUCKETS = 16
+FEATURE_FILLS = {"log_geometry": -np.inf, "cos_i": 1.0, "cos_o": 1.0}
+"""Values of padding rows, per feature (0 or False otherwise): they keep every lobe finite."""
+
+
+def fitted_rows_mask(wi, wo, weights, cutoff_deg: float) -> np.ndarray:
+    """Both cosines >= cos(cut-off) (and > 0), weights finite and > 0: the part of
+    `fitted_mask` that does not read the values."""
+    # Both cosines > 0 and >= cos(cut-off), in one comparison of the smaller one.
+    lowest = max(math.cos(math.radians(cutoff_deg)), np.finfo(np.float64).tiny)
+    mask = np.minimum(wi[:, 2], wo[:, 2]) >= lowest
+    mask &= np.isfinite(weights) & (weights > 0)
+    return mask
 
 
 def fitted_mask(
@@ -32,13 +49,9 @@ def fitted_mask(
     (and extra weight > 0 when given)."""
     wi = np.asarray(samples.wi, dtype=np.float64)
     wo = np.asarray(samples.wo, dtype=np.float64)
-    values = np.asarray(samples.values, dtype=np.float64)
     weights = np.asarray(samples.weights, dtype=np.float64)
-    # Both cosines > 0 and >= cos(cut-off), in one comparison of the smaller one.
-    lowest = max(math.cos(math.radians(cutoff_deg)), np.finfo(np.float64).tiny)
-    mask = np.minimum(wi[:, 2], wo[:, 2]) >= lowest
-    mask &= np.isfinite(values).all(axis=1)
-    mask &= np.isfinite(weights) & (weights > 0)
+    mask = fitted_rows_mask(wi, wo, weights, cutoff_deg)
+    mask &= np.isfinite(np.asarray(samples.values, dtype=np.float64)).all(axis=1)
     if extra_weights is not None:
         mask &= extra_weights > 0
     return mask
@@ -75,28 +88,33 @@ def solver_arrays(problem: Problem, rows: FitRows, dtype, *, compress: bool = Tr
     Under variable projection the data enter through the weighted vectors b1 = a / pi
     (kd's basis), s2 = a (ks's basis, times the lobe) and ya = a * y (3, rows) with
     a = sqrt(w / (3 sum w)) cos(theta_i); when many samples share the lobe's features (the
-    MERL grid) they are merged exactly (`_compress`), and `constant` holds the part of the
-    loss no parameter can change.
+    MERL grid) they are merged exactly (`merge`), and `constant` holds the part of the
+    loss no parameter can change. Rows of the full MERL grid (`rows.grid`) take what
+    depends on the grid alone from its `fitting.grid.GridGeometry`.
     """
+    grid = rows.grid if rows.grid is not None and rows.weight is rows.grid.weight else None
+    if grid is not None and problem.projection:
+        return _grid_projection_arrays(problem, rows, grid, dtype, compress)
     wi, wo, values, weight = rows.wi, rows.wo, rows.values, rows.weight
     n = len(values)
     total = float(weight.sum())
     cos_i = wi[:, 2]
     root_w = np.sqrt(weight / (3.0 * total))
     form = problem.form
-    features = form.features(wi, wo) if form is not None else {}
+    features = {}
+    if form is not None:
+        features = grid.features(form) if grid is not None else form.features(wi, wo)
     if problem.projection:
         a = root_w * cos_i
         ya = a * values.T
         energy = float(np.sum(ya * ya))
-        if compress and form.lobe is not None and form.core is not None:
-            merged = merge_rows(form, features, a, ya, energy)
-            if merged is not None:
-                return cast_arrays(pad_rows(merged, len(merged["b1"]), {}), dtype)
+        groups = group_rows(form, features) if compress else None
+        if groups is not None:
+            merged = merge_rows(form, features, a, ya, energy, groups)
+            return cast_arrays(pad_rows(merged, len(merged["b1"]), {}), dtype)
         arrays = {"b1": a / np.pi, "s2": a, "ya": ya, "features": features,
                   "energy": np.asarray(energy)}  # fmt: skip
-        fills = {"log_geometry": -np.inf, "cos_i": 1.0, "cos_o": 1.0}
-        return cast_arrays(pad_rows(arrays, n, fills), dtype)
+        return cast_arrays(pad_rows(arrays, n, FEATURE_FILLS), dtype)
     arrays: dict[str, Any] = {
         "values": values.T,
         "cos_i": cos_i,
@@ -107,12 +125,33 @@ def solver_arrays(problem: Problem, rows: FitRows, dtype, *, compress: bool = Tr
         arrays["features"] = features
     else:
         arrays["wi"], arrays["wo"] = wi.T, wo.T
-    out = pad_rows(arrays, n, {"cos_i": 1.0, "cos_o": 1.0, "log_geometry": -np.inf})
+    out = pad_rows(arrays, n, FEATURE_FILLS)
     if form is None:  # padding directions: straight up, so that any model stays finite
         out["wi"][2, n:] = 1.0
         out["wo"][2, n:] = 1.0
         out["wi"], out["wo"] = out["wi"].T.copy(), out["wo"].T.copy()
     return cast_arrays(out, dtype)
+
+
+def _grid_projection_arrays(problem: Problem, rows: FitRows, grid, dtype, compress: bool):
+    """`solver_arrays` under variable projection for rows of the full MERL grid: a, b1 and
+    the features (padded, read-only) and the groups come from `grid`; only ya = a * y is
+    computed, straight into its padded array."""
+    form = problem.form
+    n = len(rows)
+    a_pad = grid.a_padded()
+    ya_pad = np.zeros((3, grid.n_padded))
+    ya = ya_pad[:, :n]
+    np.multiply(a_pad[:n], rows.values.T, out=ya)
+    energy = float(np.sum(ya * ya))
+    groups = grid.groups(form) if compress else None
+    if groups is not None:
+        merged = merge_rows(form, grid.features(form), a_pad[:n], ya, energy, groups)
+        return cast_arrays(pad_rows(merged, len(merged["b1"]), {}), dtype)
+    features = grid.padded_features(form) if form.lobe is not None else {}
+    arrays = {"b1": grid.b1_padded(), "s2": a_pad, "ya": ya_pad, "features": features,
+              "energy": np.asarray(energy)}  # fmt: skip
+    return cast_arrays(arrays, dtype)
 
 
 def cast_arrays(arrays: dict, dtype) -> dict:
@@ -132,6 +171,9 @@ class FitRows:
     wo: np.ndarray
     values: np.ndarray
     weight: np.ndarray
+    grid: GridGeometry | None = None
+    """Set when the rows are the full MERL grid's fitted cells (`fitting.grid`): `wi`, `wo`
+    and `weight` are then its shared read-only arrays."""
 
     def __len__(self) -> int:
         return len(self.values)
@@ -141,7 +183,7 @@ class FitRows:
         sub = slice(None, None, step)
         return FitRows(self.wi[sub], self.wo[sub], self.values[sub], self.weight[sub])
 
-    @property
+    @functools.cached_property
     def energy(self) -> float:
         """The ngan loss of a zero fit: sum w (y cos_i)^2 / (3 sum w)."""
         total = np.einsum("i,ij,ij->", self.weight * self.wi[:, 2] ** 2, self.values, self.values)
@@ -160,6 +202,14 @@ def fit_rows(samples, extra_weights, cutoff_deg: float, material: str) -> FitRow
             )
         if np.any(extra_weights < 0):
             raise InvalidParameterError("weights must be >= 0")
+    position = grid_position_of(samples.wi, samples.wo)
+    if position is not None and extra_weights is None and is_shared_cell_weights(samples.weights):
+        from .grid import grid_geometry
+
+        grid = grid_geometry(position, float(cutoff_deg))
+        values = np.take(samples.values, grid.index, axis=0)
+        if np.isfinite(values).all():  # every fitted cell measured: the grid's own rows
+            return FitRows(grid.wi, grid.wo, values, grid.weight, grid)
     mask = fitted_mask(samples, extra_weights, cutoff_deg)
     if not mask.any():
         raise FitError(

@@ -282,3 +282,18 @@ def test_read_merl_rejects_missing_file_and_bad_sidecar(merl_file, tmp_path):
     sidecar_path(path).write_text("{not json")
     with pytest.raises(DataFormatError, match="sidecar is not valid JSON"):
         read_merl(path)
+
+
+def test_grid_position_of_recognises_only_the_shared_grid():
+    from brdf.merl_grid import grid_position_of, is_shared_cell_weights
+
+    table = MERLTable(np.zeros((*MERL_SHAPE, 3)), {"bin_position": "edge"})
+    samples = table.to_samples()
+    assert grid_position_of(samples.wi, samples.wo) == "edge"
+    assert is_shared_cell_weights(samples.weights)
+    assert grid_position_of(samples.wo, samples.wi) is None
+    assert grid_position_of(samples.wi.copy(), samples.wo) is None
+    assert not is_shared_cell_weights(samples.weights.copy())
+    coarse = table.to_samples(stride=2)
+    assert grid_position_of(coarse.wi, coarse.wo) is None
+    assert not is_shared_cell_weights(coarse.weights)

@@ -163,6 +163,43 @@ def test_fit_merging_grid_samples_is_exact(name):
                                [full.loss, full.rmse, full.relative_error], rtol=1e-8)  # fmt: skip
 
 
+@pytest.fixture(scope="module")
+def full_grid_table():
+    from brdf.merl import MERLTable, grid_directions
+
+    wi, wo = grid_directions("centre")
+    with jax.enable_x64(True):
+        p = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in TRUTH["blinn-phong"].items()}
+        values = np.asarray(MODELS["blinn-phong"].eval(p, jnp.asarray(wi), jnp.asarray(wo)))
+    values = values * (1 + 0.05 * np.random.default_rng(0).standard_normal(values.shape))
+    return MERLTable(np.maximum(values, 0), {"material": "noisy"})
+
+
+@pytest.mark.parametrize("name", ["phong", "blinn-phong", "torrance-sparrow"])
+def test_fit_shared_grid_rows_equal_the_general_path(name, full_grid_table):
+    from fitting.prepare import fit_rows
+
+    data = full_grid_table.to_samples()
+    copied = Samples(data.wi.copy(), data.wo.copy(), data.values, data.weights.copy())
+    assert fit_rows(data, None, 80.0, "x").grid is not None
+    assert fit_rows(copied, None, 80.0, "x").grid is None
+    shared, general = fit(name, data, restarts=0), fit(name, copied, restarts=0)
+    close(shared, general.params, 1e-12)
+    np.testing.assert_allclose(shared.loss, general.loss, rtol=1e-12)
+    assert shared.extra["solver_rows"] == general.extra["solver_rows"]
+
+
+def test_fit_shared_grid_with_a_missing_cell_takes_the_general_path(full_grid_table):
+    from fitting.prepare import fit_rows
+
+    values = full_grid_table.values.copy()
+    values[0, 0, 0] = np.nan  # a fitted cell (theta_h, theta_d, phi_d all near 0)
+    data = type(full_grid_table)(values, {"material": "holed"}).to_samples()
+    rows = fit_rows(data, None, 80.0, "x")
+    assert rows.grid is None and np.isfinite(rows.values).all()
+    assert len(rows) == len(fit_rows(full_grid_table.to_samples(), None, 80.0, "x")) - 1
+
+
 def test_fit_float32_is_close_to_float64():
     data = scattered("blinn-phong")
     result = fit("blinn-phong", data, precision="float32", restarts=0)

@@ -1,0 +1,110 @@
+"""What a fit derives from the MERL grid alone, computed once per grid and shared.
+
+Every full-resolution MERL table has the same direction pairs and cell weights (the cached,
+read-only arrays of `brdf.merl_grid`, which `MERLTable.to_samples` hands out at stride 1),
+and so the same fitted rows, the same geometric features of each model's lobe, the same
+groups of rows that share those features, and the same weighted bases. `GridGeometry`
+holds them, read-only, for one (bin position, grazing cut-off); a fit of such a table only
+gathers its values (`fitting.prepare.fit_rows` recognises the grid by identity, never by
+metadata, and falls back to the general path when a fitted cell is missing). The arrays are
+those the general path computes, in the same order, so fits are unchanged.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from brdf.merl_grid import grid_directions, shared_cell_weights
+
+from .merge import Groups, group_rows
+from .prepare import FEATURE_FILLS, fitted_rows_mask, padded_length
+from .separable import SeparableForm
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+def padded(a: np.ndarray, length: int, fill=None) -> np.ndarray:
+    """`a` (..., n) padded along its last axis to `length` with `fill` (default 0/False)."""
+    out = np.empty((*a.shape[:-1], length), dtype=a.dtype)
+    n = a.shape[-1]
+    out[..., :n] = a
+    out[..., n:] = (False if a.dtype == bool else 0.0) if fill is None else fill
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class GridGeometry:
+    """The fitted rows of the full MERL grid at one bin position and cut-off (see the
+    module docstring): `index` of the fitted cells, their directions and weights, the
+    padded length, and per separable form its padded features and groups (on first use)."""
+
+    index: np.ndarray
+    wi: np.ndarray
+    wo: np.ndarray
+    weight: np.ndarray
+    n_padded: int
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def _cached(self, key, compute):
+        if key not in self._cache:
+            self._cache[key] = compute()
+        return self._cache[key]
+
+    def a_padded(self) -> np.ndarray:
+        """(n_padded,) a = sqrt(w / (3 sum w)) cos(theta_i), zero on padding rows."""
+
+        def compute():
+            root_w = np.sqrt(self.weight / (3.0 * float(self.weight.sum())))
+            return _frozen(padded(root_w * self.wi[:, 2], self.n_padded))
+
+        return self._cached("a", compute)
+
+    def b1_padded(self) -> np.ndarray:
+        """(n_padded,) kd's basis a / pi, zero on padding rows."""
+        return self._cached("b1", lambda: _frozen(self.a_padded() / np.pi))
+
+    def padded_features(self, form: SeparableForm) -> dict:
+        """`form.features` of the rows, padded (`FEATURE_FILLS`), read-only."""
+
+        def compute():
+            features = form.features(self.wi, self.wo)
+            return {
+                k: _frozen(padded(v, self.n_padded, FEATURE_FILLS.get(k)))
+                for k, v in features.items()
+            }
+
+        return self._cached(("features", form.model_name), compute)
+
+    def features(self, form: SeparableForm) -> dict:
+        """`form.features` of the rows (views of `padded_features`)."""
+        n = len(self)
+        return {k: v[..., :n] for k, v in self.padded_features(form).items()}
+
+    def groups(self, form: SeparableForm) -> Groups | None:
+        """`fitting.merge.group_rows` of the rows' features (None: they do not merge)."""
+        key = ("groups", form.model_name)
+        return self._cached(key, lambda: group_rows(form, self.features(form)))
+
+
+@functools.lru_cache(maxsize=4)
+def grid_geometry(bin_position: str, cutoff_deg: float) -> GridGeometry:
+    """The `GridGeometry` of the full grid at `bin_position` for a grazing cut-off."""
+    wi, wo = (a.reshape(-1, 3) for a in grid_directions(bin_position))
+    weights = shared_cell_weights().reshape(-1)
+    index = np.flatnonzero(fitted_rows_mask(wi, wo, weights, cutoff_deg))
+    return GridGeometry(
+        index=_frozen(index),
+        wi=_frozen(np.take(wi, index, axis=0)),
+        wo=_frozen(np.take(wo, index, axis=0)),
+        weight=_frozen(np.take(weights, index)),
+        n_padded=padded_length(len(index)),
+    )
