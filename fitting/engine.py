@@ -240,7 +240,7 @@ def _fit_rows(
 def _status(best: _StartRun, model, rows: FitRows, stages, options: FitOptions, floor: float):
     outcome, reason = solve_outcome(best.out["result"])
     solved = SolveOutcome(outcome, reason, exact=best.loss <= floor)
-    value_scale = math.pi * float(np.max(np.abs(rows.values)))
+    value_scale = math.pi * rows.largest
     held = dict(best.out.get("held", {}))
     status, message = fit_status(
         solved, best.params, best.loss, model, options.max_steps, held, value_scale

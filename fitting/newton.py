@@ -16,8 +16,9 @@ Steps are taken in the solver's variables u (the sine transforms of `transforms`
 [-pi/2, pi/2] covering the parameter's range, so a bound optimum is an interior point of
 zero slope) and safeguarded: a Hessian that is not positive definite is shifted until it is,
 a step is at most MAX_STEP long, and a step that does not lower the loss is halved up to
-HALVINGS times. Converged when the accepted step is below atol + rtol |u|, the gradient
-vanishes, or no halving lowers the loss (the minimum at rounding level).
+HALVINGS times. Converged when the accepted step is below atol + rtol |u| (a Newton step
+already that small is taken unchecked: checking it would cost passes over the rows at
+rounding level), the gradient vanishes, or no halving lowers the loss.
 """
 
 from __future__ import annotations
@@ -28,14 +29,24 @@ import optimistix as optx
 
 from .nnls import nnls, nnls2
 from .problem import Problem
-from .solve import lobe_columns, losses, physical, residual_fn
+from .solve import (
+    linear_params,
+    lobe_columns,
+    losses,
+    physical,
+    projected_measures,
+    residual_fn,
+)
 
 MAX_STEP = 0.5
 HALVINGS = 8
+EXACT_SUM_RTOL = 1e-6
+"""Below this fraction of the data's energy the final loss is summed from the residual."""
 
 
 def _loss_derivatives(problem: Problem, data: dict):
-    """u (p,) -> (L, gradient (p,), Hessian (p, p)) of the projected loss."""
+    """(u (p,) -> (L, gradient (p,), Hessian (p, p)) of the projected loss, u -> (the
+    closed-form coefficients, L)): both from one pass over the rows."""
     if problem.form.n_columns > 2:
         return _column_loss_derivatives(problem, data)
     _, transforms = residual_fn(problem)
@@ -51,7 +62,11 @@ def _loss_derivatives(problem: Problem, data: dict):
         return s2 * lobe_fn(shape, data["features"])
 
     def sums(b, c):  # (b1.b, c.b, ya_c.b): S of b2 = b, c = b; its derivatives otherwise
-        return jnp.concatenate([jnp.stack([jnp.sum(b1 * b), jnp.sum(c * b)]), ya @ b])
+        # elementwise products and sums (no matrix product), so that XLA fuses them with
+        # the lobe's evaluation into few passes over the rows
+        return jnp.concatenate(
+            [jnp.stack([jnp.sum(b1 * b), jnp.sum(c * b)]), jnp.sum(ya * b, axis=-1)]
+        )
 
     def loss_of_sums(s):
         kd, ks = nnls2(g11, s[0], s[1], h1, s[2:])
@@ -64,7 +79,7 @@ def _loss_derivatives(problem: Problem, data: dict):
         hess = jax.jacfwd(jax.jacfwd(lobe))(u)  # (N, p, p)
         p = len(names)
         s_u = jnp.stack([sums(jac[:, j], 2.0 * b2) for j in range(p)], axis=1)  # (5, p)
-        products = jnp.einsum("nj,nk->jk", jac, jac)
+        products = jnp.sum(jac[:, :, None] * jac[:, None, :], axis=0)
         s_uu = jnp.stack(
             [
                 jnp.stack([sums(hess[:, j, k], 2.0 * b2) for k in range(p)], axis=1)
@@ -78,7 +93,11 @@ def _loss_derivatives(problem: Problem, data: dict):
         hessian = s_u.T @ f_ss @ s_u + jnp.einsum("a,ajk->jk", f_s, s_uu)
         return value, f_s @ s_u, hessian
 
-    return derivatives
+    def final(u):
+        s = sums(lobe(u), lobe(u))
+        return nnls2(g11, s[0], s[1], h1, s[2:]), loss_of_sums(s)
+
+    return derivatives, final
 
 
 def _column_loss_derivatives(problem: Problem, data: dict):
@@ -110,7 +129,13 @@ def _column_loss_derivatives(problem: Problem, data: dict):
         hessian = s_u.T @ f_ss @ s_u + jnp.einsum("a,ajk->jk", f_s, s_uu)
         return value, f_s @ s_u, hessian
 
-    return derivatives
+    def final(u):
+        s = sums(u)
+        k = int(round((-3 + (9 + 4 * s.size) ** 0.5) / 2))  # s.size = k^2 + 3 k
+        c = nnls(s[: k * k].reshape(k, k), s[k * k :].reshape(3, k))
+        return tuple(c[:, j] for j in range(k)), loss_of_sums(s)
+
+    return derivatives, final
 
 
 def _direction(gradient, hessian):
@@ -140,19 +165,29 @@ def _step(derivatives, state, atol, rtol):
         k, _, (_, trial_value, _, _) = trial_state
         return (k < HALVINGS) & ~(trial_value < value)
 
-    first = try_step((0, _direction(gradient, hessian), state))
-    _, _, trial_state = jax.lax.while_loop(not_lower, try_step, first)
-    lower = trial_state[1] < value
-    moved = jnp.max(jnp.abs(trial_state[0] - u))
-    converged = ~lower | (moved <= atol + rtol * jnp.max(jnp.abs(u))) | jnp.all(trial_state[2] == 0)
-    new = jax.tree_util.tree_map(lambda t, s: jnp.where(lower, t, s), trial_state, state)
-    return new, converged
+    direction = _direction(gradient, hessian)
+    tolerance = atol + rtol * jnp.max(jnp.abs(u))
+
+    def search(_):
+        first = try_step((0, direction, state))
+        _, _, trial_state = jax.lax.while_loop(not_lower, try_step, first)
+        lower = trial_state[1] < value
+        moved = jnp.max(jnp.abs(trial_state[0] - u))
+        converged = ~lower | (moved <= tolerance) | jnp.all(trial_state[2] == 0)
+        new = jax.tree_util.tree_map(lambda t, s: jnp.where(lower, t, s), trial_state, state)
+        return new, converged
+
+    # A full step below the tolerance is taken and converges, without a pass over the rows
+    # to check it (at the minimum that check is at rounding level, and halving follows).
+    last = jnp.clip(u + direction, -half_pi, half_pi)
+    small = jnp.max(jnp.abs(last - u)) <= tolerance
+    return jax.lax.cond(small, lambda _: ((last, *state[1:]), jnp.asarray(True)), search, None)
 
 
 def newton_solve(u0: dict, data: dict, problem: Problem) -> dict:
     """The search from `u0`, with the same outputs as `solve`'s compiled solve."""
     names = problem.search_names
-    derivatives = _loss_derivatives(problem, data)
+    derivatives, final = _loss_derivatives(problem, data)
     atol, rtol = problem.solver.atol, problem.solver.rtol
     u_start = jnp.stack([jnp.asarray(u0[n]) for n in names])
 
@@ -169,7 +204,19 @@ def newton_solve(u0: dict, data: dict, problem: Problem) -> dict:
     steps, (u, *_), done = jax.lax.while_loop(running, body, start)
     _, transforms = residual_fn(problem)
     u_dict = dict(zip(names, u, strict=True))
-    params, loss, rmse, rel = losses(problem, physical(transforms, u_dict, data), data)
+    # The loss from the five sums, as the search saw it: one pass, where summing the
+    # squared residual takes two. That form loses digits as the loss nears rounding level
+    # (an exact fit), where the squared residual is summed instead.
+    shape = physical(transforms, u_dict, data)
+    coefficients, loss = final(u)
+    loss = jax.lax.cond(
+        loss > EXACT_SUM_RTOL * data["energy"],
+        lambda _: loss,
+        lambda _: losses(problem, shape, data)[1],
+        None,
+    )
+    params = {**shape, **linear_params(problem, coefficients)}
+    rmse, rel = projected_measures(loss, data)
     result = optx.RESULTS.where(done, optx.RESULTS.successful, optx.RESULTS.max_steps_reached)
     return {
         "u": u_dict,

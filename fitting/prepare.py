@@ -143,7 +143,7 @@ def _grid_projection_arrays(problem: Problem, rows: FitRows, grid, dtype, compre
     ya_pad = np.zeros((3, grid.n_padded))
     ya = ya_pad[:, :n]
     np.multiply(a_pad[:n], rows.values.T, out=ya)
-    energy = float(np.sum(ya * ya))
+    energy = rows.energy  # sum(ya * ya), computed once for the rows (shared by the models)
     groups = grid.groups(form) if compress else None
     if groups is not None:
         merged = merge_rows(form, grid.features(form), a_pad[:n], ya, energy, groups)
@@ -182,6 +182,13 @@ class FitRows:
         """A regular subsample: every `step`-th row."""
         sub = slice(None, None, step)
         return FitRows(self.wi[sub], self.wo[sub], self.values[sub], self.weight[sub])
+
+    @functools.cached_property
+    def largest(self) -> float:
+        """max |f_r| over the rows (0 for no rows)."""
+        if not len(self):
+            return 0.0
+        return max(float(self.values.max()), -float(self.values.min()))
 
     @functools.cached_property
     def energy(self) -> float:

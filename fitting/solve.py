@@ -160,6 +160,15 @@ def _optimise(residual, u0: dict, data: dict, problem: Problem):
     return sol.value, sol.stats["num_steps"], sol.result
 
 
+def projected_measures(loss, data: Mapping):
+    """(rmse, relative error) of a variable-projection ("ngan") loss."""
+    rmse = jnp.sqrt(loss)  # the ngan loss is the mean square of d (see metrics)
+    energy = data["energy"]
+    rel = jnp.where(loss > 0, jnp.sqrt(loss / jnp.where(energy > 0, energy, 1.0)), 0.0)
+    rel = jnp.where((energy > 0) | (loss == 0), rel, jnp.inf)
+    return rmse, rel
+
+
 def losses(problem: Problem, params: dict, data: dict):
     """(params with the closed-form albedos, loss, rmse, relative error) at `params`."""
     if problem.projection:
@@ -167,11 +176,7 @@ def losses(problem: Problem, params: dict, data: dict):
         params = {**params, **linear_params(problem, coefficients)}
         r = projected_residual(coefficients, columns, data)
         loss = jnp.sum(r * r) + data.get("constant", 0.0)
-        rmse = jnp.sqrt(loss)  # the ngan loss is the mean square of d (see metrics)
-        energy = data["energy"]
-        rel = jnp.where(loss > 0, jnp.sqrt(loss / jnp.where(energy > 0, energy, 1.0)), 0.0)
-        rel = jnp.where((energy > 0) | (loss == 0), rel, jnp.inf)
-        return params, loss, rmse, rel
+        return params, loss, *projected_measures(loss, data)
     fitted = model_values(problem, params, data)
     r = metric_residual(problem.metric, data["values"], fitted, data["cos_i"], data["root_w"])
     rmse, rel = error_measures(data["values"], fitted, data["cos_i"], data["weight"])
