@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import operator
 
 from brdf.errors import InvalidParameterError
 
@@ -102,7 +103,8 @@ def _fit_all(datasets, models, fit_options, total: int, quiet: bool) -> list:
             bar.update(1)
 
     try:
-        pairs = ((name, samples) for name, samples, _ in datasets)
+        # (name, samples) of each; map holds no data set while the next one is loaded
+        pairs = map(operator.itemgetter(0, 1), datasets)
         return fit_many(pairs, models, fit_options, progress=progress)
     finally:
         if bar is not None:

@@ -20,6 +20,9 @@ paths are turned into data by the caller (`scenes.load_reflectance`).
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import functools
 import math
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -289,14 +292,40 @@ def fit_many(
     leaves that shared selection out)."""
     models = [get_model(m) for m in models]
     options = options or FitOptions()
-    results = []
-    for name, data in datasets:
-        samples = as_samples(data)
-        metadata = dict(samples.metadata or {})
-        rows = fit_rows(samples, None, options.grazing_cutoff_deg, name)  # shared by the models
-        for model in models:
-            result = _fit_rows(model, rows, options, name, metadata, time.perf_counter())
-            results.append(result)
-            if progress is not None:
-                progress(result)
+    results: list[FitResult] = []
+    for item in datasets:
+        results += _fit_one_dataset(*item, models, options, progress)
+        del item  # nothing of this data set is held while the next one is loaded
+        release_free_memory()
     return results
+
+
+def _fit_one_dataset(name, data, models, options: FitOptions, progress) -> list[FitResult]:
+    samples = as_samples(data)
+    metadata = dict(samples.metadata or {})
+    rows = fit_rows(samples, None, options.grazing_cutoff_deg, name)  # shared by the models
+    results = []
+    for model in models:
+        result = _fit_rows(model, rows, options, name, metadata, time.perf_counter())
+        results.append(result)
+        if progress is not None:
+            progress(result)
+    return results
+
+
+@functools.cache
+def _malloc_trim():
+    try:
+        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
+    except (OSError, AttributeError):  # not glibc: nothing to do
+        return None
+
+
+def release_free_memory() -> None:
+    """Hand the heap's free pages back to the system (glibc `malloc_trim`; a no-op
+    elsewhere). Between data sets of `fit_many`: the arrays of a fit are freed, but glibc
+    keeps their pages in its arenas, and a run over many full tables would otherwise grow
+    by 100-200 MB of free memory."""
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)

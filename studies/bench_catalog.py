@@ -60,6 +60,7 @@ def run_catalog_bench(
             data = load_reflectance(name, stride=stride)
             synthesis.append(time.perf_counter() - t0)
             yield data
+            del data  # not held while the next one is synthesised
 
     def run():
         start = time.perf_counter()
