@@ -129,13 +129,7 @@ def _column_loss_derivatives(problem: Problem, data: dict):
         hessian = s_u.T @ f_ss @ s_u + jnp.einsum("a,ajk->jk", f_s, s_uu)
         return value, f_s @ s_u, hessian
 
-    def final(u):
-        s = sums(u)
-        k = int(round((-3 + (9 + 4 * s.size) ** 0.5) / 2))  # s.size = k^2 + 3 k
-        c = nnls(s[: k * k].reshape(k, k), s[k * k :].reshape(3, k))
-        return tuple(c[:, j] for j in range(k)), loss_of_sums(s)
-
-    return derivatives, final
+    return derivatives, None  # the final loss: the summed squared residual (see newton_solve)
 
 
 def _direction(gradient, hessian):
@@ -208,6 +202,9 @@ def newton_solve(u0: dict, data: dict, problem: Problem) -> dict:
     # squared residual takes two. That form loses digits as the loss nears rounding level
     # (an exact fit), where the squared residual is summed instead.
     shape = physical(transforms, u_dict, data)
+    if final is None:  # k > 2 columns (GGX): summed from the residual, as before
+        params, loss, rmse, rel = losses(problem, shape, data)
+        return _outputs(u_dict, params, loss, rmse, rel, steps, done)
     coefficients, loss = final(u)
     loss = jax.lax.cond(
         loss > EXACT_SUM_RTOL * data["energy"],
@@ -217,6 +214,10 @@ def newton_solve(u0: dict, data: dict, problem: Problem) -> dict:
     )
     params = {**shape, **linear_params(problem, coefficients)}
     rmse, rel = projected_measures(loss, data)
+    return _outputs(u_dict, params, loss, rmse, rel, steps, done)
+
+
+def _outputs(u_dict, params, loss, rmse, rel, steps, done) -> dict:
     result = optx.RESULTS.where(done, optx.RESULTS.successful, optx.RESULTS.max_steps_reached)
     return {
         "u": u_dict,
