@@ -68,6 +68,19 @@ _HORIZON = """\
     }
 """
 
+_GLTF_MATERIAL = """\
+    // glTF 2.0 Appendix B: mix(fresnel_mix(1.5, base / pi, V D), conductor_fresnel(base, V D),
+    // metallic) with alpha = roughness^2 (floored at 1e-4, as the toolkit's model).
+    float specular = brdf_ggx(wi, wo, max(${roughness} * ${roughness}, 1e-4));
+    float w = brdf_schlick(wi, wo);
+    float fresnel_d = 0.04 + 0.96 * w;
+    vec3 dielectric = (1.0 - fresnel_d) * ${base_color} / BRDF_PI
+        + vec3(fresnel_d * specular, fresnel_d * specular, fresnel_d * specular);
+    vec3 metal = (${base_color} + (vec3(1.0, 1.0, 1.0) - ${base_color}) * w) * specular;
+    vec3 material = (1.0 - ${metallic}) * dielectric + ${metallic} * metal;
+"""
+"""The glTF metallic-roughness material into ``material``, shared by both glTF snippets."""
+
 SNIPPETS: Mapping[str, str] = MappingProxyType(
     {
         "lambert": _HORIZON
@@ -116,29 +129,12 @@ SNIPPETS: Mapping[str, str] = MappingProxyType(
     vec3 f = ${f0} + (vec3(1.0, 1.0, 1.0) - ${f0}) * brdf_schlick(wi, wo);
     return ${kd} / BRDF_PI + ${ks} * f * lobe;
 """,
-        "gltf": _HORIZON
-        + """\
-    // glTF 2.0 Appendix B: mix(fresnel_mix(1.5, base / pi, V D), conductor_fresnel(base, V D),
-    // metallic) with alpha = roughness^2 (floored at 1e-4, as the toolkit's model).
-    float specular = brdf_ggx(wi, wo, max(${roughness} * ${roughness}, 1e-4));
-    float w = brdf_schlick(wi, wo);
-    float fresnel_d = 0.04 + 0.96 * w;
-    vec3 dielectric = (1.0 - fresnel_d) * ${base_color} / BRDF_PI
-        + vec3(fresnel_d * specular, fresnel_d * specular, fresnel_d * specular);
-    vec3 metal = (${base_color} + (vec3(1.0, 1.0, 1.0) - ${base_color}) * w) * specular;
-    return (1.0 - ${metallic}) * dielectric + ${metallic} * metal;
-""",
+        "gltf": _HORIZON + _GLTF_MATERIAL + "    return material;\n",
         "gltf-clearcoat": _HORIZON
+        + _GLTF_MATERIAL
         + """\
     // KHR_materials_clearcoat: mix(material, V D(clearcoat_roughness^2), clearcoat F_c),
-    // F_c = 0.04 + 0.96 (1 - N.V)^5 of the view direction wo; material as the gltf snippet.
-    float specular = brdf_ggx(wi, wo, max(${roughness} * ${roughness}, 1e-4));
-    float w = brdf_schlick(wi, wo);
-    float fresnel_d = 0.04 + 0.96 * w;
-    vec3 dielectric = (1.0 - fresnel_d) * ${base_color} / BRDF_PI
-        + vec3(fresnel_d * specular, fresnel_d * specular, fresnel_d * specular);
-    vec3 metal = (${base_color} + (vec3(1.0, 1.0, 1.0) - ${base_color}) * w) * specular;
-    vec3 material = (1.0 - ${metallic}) * dielectric + ${metallic} * metal;
+    // F_c = 0.04 + 0.96 (1 - N.V)^5 of the view direction wo.
     float coat = brdf_ggx(wi, wo, max(${clearcoat_roughness} * ${clearcoat_roughness}, 1e-4));
     float s = clamp(1.0 - wo.z, 0.0, 1.0);
     float weight = ${clearcoat} * (0.04 + 0.96 * (s * s * s * s * s));
