@@ -16,7 +16,8 @@ Steps are taken in the solver's variables u (the sine transforms of `transforms`
 [-pi/2, pi/2] covering the parameter's range, so a bound optimum is an interior point of
 zero slope) and safeguarded: a Hessian that is not positive definite is shifted until it is,
 a step is at most MAX_STEP long, and a step that does not lower the loss is halved up to
-HALVINGS times. Converged when the accepted step is below atol + rtol |u| (a Newton step
+HALVINGS times. The search is one loop that evaluates the derivatives at one point per
+pass, so that they are traced (and compiled) once. Converged when the accepted step is below atol + rtol |u| (a Newton step
 already that small is taken unchecked: checking it would cost passes over the rows at
 rounding level), the gradient vanishes, or no halving lowers the loss.
 """
@@ -145,37 +146,70 @@ def _direction(gradient, hessian):
     return direction * jnp.minimum(1.0, MAX_STEP / jnp.where(length > 0, length, 1.0))
 
 
-def _step(derivatives, state, atol, rtol):
-    """One safeguarded step from (u, L, gradient, Hessian): the new state and convergence."""
-    u, value, gradient, hessian = state
-    half_pi = jnp.asarray(jnp.pi / 2, u.dtype)
+def _search(derivatives, u_start, atol, rtol, max_steps):
+    """The safeguarded Newton search from `u_start`: (u, steps, converged).
 
-    def try_step(trial_state):
-        k, d, _ = trial_state
-        trial = jnp.clip(u + d, -half_pi, half_pi)
-        return k + 1, d * 0.5, (trial, *derivatives(trial))
+    One loop that evaluates the derivatives at one point per pass (the start, then each
+    trial), so that they are traced once. An accepted trial (a lower loss) ends a step; a
+    full step below the tolerance is taken unchecked and converges (at the minimum that
+    check is at rounding level, and halving would follow); after HALVINGS rejected trials,
+    or when the accepted step is below the tolerance or the gradient vanishes, it has
+    converged."""
+    half_pi = jnp.asarray(jnp.pi / 2, u_start.dtype)
+    value0, gradient0, hessian0 = jax.eval_shape(derivatives, u_start)
+    zeros = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), (gradient0, hessian0))
+    carry = {
+        "u": u_start, "value": jnp.asarray(jnp.inf, value0.dtype), "gradient": zeros[0],
+        "hessian": zeros[1], "trial": u_start, "halve": jnp.zeros_like(u_start),
+        "started": jnp.asarray(False), "tries": jnp.asarray(0), "steps": jnp.asarray(0),
+        "done": jnp.asarray(False), "stop": jnp.asarray(False),
+    }  # fmt: skip
 
-    def not_lower(trial_state):
-        k, _, (_, trial_value, _, _) = trial_state
-        return (k < HALVINGS) & ~(trial_value < value)
+    def tolerance(u):
+        return atol + rtol * jnp.max(jnp.abs(u))
 
-    direction = _direction(gradient, hessian)
-    tolerance = atol + rtol * jnp.max(jnp.abs(u))
+    def accepted(c, value, gradient, hessian):
+        start = ~c["started"]
+        moved = jnp.max(jnp.abs(c["trial"] - c["u"]))
+        converged = ~start & ((moved <= tolerance(c["u"])) | jnp.all(gradient == 0))
+        steps = c["steps"] + jnp.where(start, 0, 1)
+        u = c["trial"]
+        direction = _direction(gradient, hessian)
+        last = jnp.clip(u + direction, -half_pi, half_pi)
+        small = jnp.max(jnp.abs(last - u)) <= tolerance(u)
+        more = ~converged & (steps < max_steps)
+        take_small = more & small
+        return {
+            "u": jnp.where(take_small, last, u), "value": value, "gradient": gradient,
+            "hessian": hessian, "trial": last, "halve": direction * 0.5, "started": True,
+            "tries": jnp.asarray(1), "steps": steps + jnp.where(take_small, 1, 0),
+            "done": converged | take_small, "stop": ~more | take_small,
+        }  # fmt: skip
 
-    def search(_):
-        first = try_step((0, direction, state))
-        _, _, trial_state = jax.lax.while_loop(not_lower, try_step, first)
-        lower = trial_state[1] < value
-        moved = jnp.max(jnp.abs(trial_state[0] - u))
-        converged = ~lower | (moved <= tolerance) | jnp.all(trial_state[2] == 0)
-        new = jax.tree_util.tree_map(lambda t, s: jnp.where(lower, t, s), trial_state, state)
-        return new, converged
+    def rejected(c):
+        if_more = c["tries"] < HALVINGS
+        return {
+            **c,
+            "trial": jnp.clip(c["u"] + c["halve"], -half_pi, half_pi),
+            "halve": c["halve"] * 0.5,
+            "tries": c["tries"] + 1,
+            "steps": c["steps"] + jnp.where(if_more, 0, 1),
+            "done": ~if_more,
+            "stop": ~if_more,
+        }
 
-    # A full step below the tolerance is taken and converges, without a pass over the rows
-    # to check it (at the minimum that check is at rounding level, and halving follows).
-    last = jnp.clip(u + direction, -half_pi, half_pi)
-    small = jnp.max(jnp.abs(last - u)) <= tolerance
-    return jax.lax.cond(small, lambda _: ((last, *state[1:]), jnp.asarray(True)), search, None)
+    def body(c):
+        value, gradient, hessian = derivatives(c["trial"])
+        lower = ~c["started"] | (value < c["value"])
+        return jax.lax.cond(
+            lower,
+            lambda _: accepted(c, value, gradient, hessian),
+            lambda _: rejected(c),
+            None,
+        )
+
+    out = jax.lax.while_loop(lambda c: ~c["stop"], body, carry)
+    return out["u"], out["steps"], out["done"]
 
 
 def newton_solve(u0: dict, data: dict, problem: Problem) -> dict:
@@ -184,18 +218,7 @@ def newton_solve(u0: dict, data: dict, problem: Problem) -> dict:
     derivatives, final = _loss_derivatives(problem, data)
     atol, rtol = problem.solver.atol, problem.solver.rtol
     u_start = jnp.stack([jnp.asarray(u0[n]) for n in names])
-
-    def body(loop_state):
-        steps, state, _ = loop_state
-        new, converged = _step(derivatives, state, atol, rtol)
-        return steps + 1, new, converged
-
-    def running(loop_state):
-        steps, _, done = loop_state
-        return (steps < problem.max_steps) & ~done
-
-    start = (jnp.asarray(0), (u_start, *derivatives(u_start)), jnp.asarray(False))
-    steps, (u, *_), done = jax.lax.while_loop(running, body, start)
+    u, steps, done = _search(derivatives, u_start, atol, rtol, problem.max_steps)
     _, transforms = residual_fn(problem)
     u_dict = dict(zip(names, u, strict=True))
     # The loss from the five sums, as the search saw it: one pass, where summing the
