@@ -46,18 +46,22 @@ def _near_bounds(problem: Problem, out: Mapping, transforms: Mapping) -> dict[st
     return found
 
 
-def search(problem: Problem, u0: dict, arrays: dict, transforms: Mapping, dtype, run) -> dict:
+def search(
+    problem: Problem, u0: dict, arrays: dict, transforms: Mapping, dtype, run, floor: float
+) -> dict:
     """One start's search for `problem`, with an active-set step for bound optima.
 
     The search runs at most PROBE_STEPS steps, then (unless converged) the rest of
     max_steps. (Through the sine transforms a bound optimum has a vanishing Jacobian
     column, so Gauss-Newton-type searches creep towards it.) Whenever a phase ends
     unconverged with bounded parameters near their bounds, those are held at the bounds and
-    the others re-solved; the held solution is accepted when that solve converges, the loss
+    the others re-solved (at most PROBE_STEPS steps: near the bounded optimum that solve
+    converges in a few); the held solution is accepted when that solve converges, the loss
     gradient at each held bound points out of the range (the KKT condition of the bounded
     problem) and the loss is no higher than the free search's. It is then a converged
     optimum of the bounded problem, reported with the held names; otherwise the free
-    search goes on.
+    search goes on. A held solution whose loss is at most `floor` (rounding level: an exact
+    fit on the bound) passes the KKT check whatever the sign of its rounding-level gradient.
     """
     probe_steps = min(PROBE_STEPS, problem.max_steps)
     phases = [replace(problem, max_steps=probe_steps)]
@@ -74,16 +78,21 @@ def search(problem: Problem, u0: dict, arrays: dict, transforms: Mapping, dtype,
         order = sorted(near, key=lambda k: near[k][2])  # closest to its bound first
         for count in range(1, len(order) + 1):
             bounds = {k: near[k][:2] for k in order[:count]}
-            held = _held_search(problem, bounds, u, arrays, dtype, run)
+            held = _held_search(phases[0], bounds, u, arrays, dtype, run)
             if held is None:
                 continue
             gradient = {k: float(g) for k, g in held["bound_gradient"].items()}
-            outward = all(side * -gradient[k] >= 0 for k, (_, side) in bounds.items())
+            exact = float(held["loss"]) <= floor
+            outward = exact or all(side * -gradient[k] >= 0 for k, (_, side) in bounds.items())
             no_worse = float(held["loss"]) <= float(out["loss"]) * (1 + 1e-6) + 1e-300
             if _succeeded(held) and outward and no_worse:
+                why = {
+                    k: "an exact fit on the bound" if exact else
+                    f"active bound: d loss / d {k} = {gradient[k]:.3g} points out of the range"
+                    for k in bounds
+                }  # fmt: skip
                 notes = {
-                    k: f"{k} held at its {'upper' if side > 0 else 'lower'} bound {v:g} "
-                    f"(active bound: d loss / d {k} = {gradient[k]:.3g} points out of the range)"
+                    k: f"{k} held at its {'upper' if side > 0 else 'lower'} bound {v:g} ({why[k]})"
                     for k, (v, side) in sorted(bounds.items())
                 }
                 return {**held, "steps": steps + int(held["steps"]), "held": notes}

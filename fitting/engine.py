@@ -109,8 +109,11 @@ def _starts(model: BRDFModel, rows: FitRows, first: Problem, options: FitOptions
     return [base, *seeded]
 
 
-def _run_start(start: Mapping, stages, arrays_per_stage, dtype, runner: _Runner) -> _StartRun:
-    """One start through every stage (stopping at the first stage that does not converge)."""
+def _run_start(
+    start: Mapping, stages, arrays_per_stage, dtype, runner: _Runner, floor: float
+) -> _StartRun:
+    """One start through every stage (stopping at the first stage that does not converge);
+    `floor`: the loss at rounding level (see `_best`)."""
     transforms = model_transforms(stages[0].model)
     iterations = 0
     params = {k: np.asarray(v, dtype=np.float64) for k, v in start.items()}
@@ -123,8 +126,9 @@ def _run_start(start: Mapping, stages, arrays_per_stage, dtype, runner: _Runner)
             out = runner("newton", problem, u0, arrays)
         else:
             out = search(
-                problem, u0, arrays, transforms, dtype, lambda p, u, a: runner("solve", p, u, a)
-            )
+                problem, u0, arrays, transforms, dtype,
+                lambda p, u, a: runner("solve", p, u, a), floor,
+            )  # fmt: skip
         iterations += int(out["steps"])
         params = {k: np.asarray(v, dtype=np.float64) for k, v in out["params"].items()}
         if solve_outcome(out["result"])[0] != "successful":
@@ -201,14 +205,14 @@ def _fit_rows(
         thinning = math.ceil(len(rows) / SEARCH_ROWS)
     search_arrays = arrays if thinning == 1 else arrays_for(rows.every(thinning))
     prepare_s = rows_s + time.perf_counter() - t_arrays
+    floor = (1e-12 if options.x64 else 1e-6) * rows.energy
     runs = [
-        _run_start(s, stages, search_arrays, dtype, runner)
+        _run_start(s, stages, search_arrays, dtype, runner, floor)
         for s in _starts(model, rows, stages[0], options)
     ]
-    floor = (1e-12 if options.x64 else 1e-6) * rows.energy
     best, agreed = _best(runs, floor)
     if thinning > 1 and agreed:
-        polished = _run_start(best.params, stages, arrays, dtype, runner)
+        polished = _run_start(best.params, stages, arrays, dtype, runner, floor)
         best = _StartRun(
             polished.loss, polished.iterations + best.iterations, polished.params, polished.out
         )

@@ -68,6 +68,7 @@ command -v npm >/dev/null 2>&1 || apt_install nodejs npm
 case "$action" in
     setup) ;;
     demo) exec .venv/bin/brdf-fit report --out-dir reports/default "$@" ;;
-    test) exec .venv/bin/python -m pytest "$@" ;;
+    # One worker process per core (pytest-xdist), a test file per worker; a later -n wins.
+    test) exec .venv/bin/python -m pytest -n auto --dist loadfile "$@" ;;
     *) echo "usage: bash scripts/bootstrap.sh [setup|demo|test] [args...]" >&2; exit 2 ;;
 esac
