@@ -16,10 +16,11 @@ Steps are taken in the solver's variables u (the sine transforms of `transforms`
 [-pi/2, pi/2] covering the parameter's range, so a bound optimum is an interior point of
 zero slope) and safeguarded: a Hessian that is not positive definite is shifted until it is,
 a step is at most MAX_STEP long, and a step that does not lower the loss is halved up to
-HALVINGS times. The search is one loop that evaluates the derivatives at one point per
-pass, so that they are traced (and compiled) once. Converged when the accepted step is below atol + rtol |u| (a Newton step
+HALVINGS times. Converged when the accepted step is below atol + rtol |u| (a Newton step
 already that small is taken unchecked: checking it would cost passes over the rows at
-rounding level), the gradient vanishes, or no halving lowers the loss.
+rounding level), the gradient vanishes, or no halving lowers the loss. The search is one
+loop that evaluates the derivatives at one point per pass, so they are traced (and
+compiled) once.
 """
 
 from __future__ import annotations
@@ -183,7 +184,7 @@ def _search(derivatives, u_start, atol, rtol, max_steps):
             "u": jnp.where(take_small, last, u), "value": value, "gradient": gradient,
             "hessian": hessian, "trial": last, "halve": direction * 0.5, "started": True,
             "tries": jnp.asarray(1), "steps": steps + jnp.where(take_small, 1, 0),
-            "done": converged | take_small, "stop": ~more | take_small,
+            "done": converged | take_small, "stop": ~more | small,
         }  # fmt: skip
 
     def rejected(c):
