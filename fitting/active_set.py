@@ -86,17 +86,22 @@ def search(
             outward = exact or all(side * -gradient[k] >= 0 for k, (_, side) in bounds.items())
             no_worse = float(held["loss"]) <= float(out["loss"]) * (1 + 1e-6) + 1e-300
             if _succeeded(held) and outward and no_worse:
-                why = {
-                    k: "an exact fit on the bound" if exact else
-                    f"active bound: d loss / d {k} = {gradient[k]:.3g} points out of the range"
-                    for k in bounds
-                }  # fmt: skip
                 notes = {
-                    k: f"{k} held at its {'upper' if side > 0 else 'lower'} bound {v:g} ({why[k]})"
+                    k: _held_note(k, v, side, None if exact else gradient[k])
                     for k, (v, side) in sorted(bounds.items())
                 }
                 return {**held, "steps": steps + int(held["steps"]), "held": notes}
     return {**out, "steps": steps}
+
+
+def _held_note(name: str, value: float, side: int, gradient: float | None) -> str:
+    """The status note of a parameter held on its bound (gradient None: an exact fit)."""
+    why = (
+        "an exact fit on the bound"
+        if gradient is None
+        else f"active bound: d loss / d {name} = {gradient:.3g} points out of the range"
+    )
+    return f"{name} held at its {'upper' if side > 0 else 'lower'} bound {value:g} ({why})"
 
 
 def _held_search(problem, bounds, u, arrays, dtype, run) -> dict | None:
