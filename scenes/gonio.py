@@ -39,6 +39,7 @@ from ._mitsuba import load_mitsuba
 from .catalog import CATALOG, get_material
 
 STRATEGIES = ("uniform", "stratified")
+MEASURE_CHUNK = 1 << 18  # cells measured at once: 1.5M cells in six passes
 
 
 MAX_BSDF_JSON_BYTES = 1024 * 1024
@@ -254,21 +255,38 @@ def _check_realism(noise: float, missing_fraction: float, clamp: float | None) -
         raise InvalidParameterError(f"clamp: {clamp!r}, expected a finite value > 0 (1/sr)")
 
 
+def _realism_generators(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
+    """The (noise, missing) generators of a measurement's seed."""
+    noise_rng, missing_rng = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2)
+    )
+    return noise_rng, missing_rng
+
+
+def _noisy(values: np.ndarray, noise: float, rng: np.random.Generator) -> np.ndarray:
+    """`values` times log-normal noise (a new array); rows drawn in order, so the noise of
+    consecutive chunks is that of the whole."""
+    if noise <= 0:
+        return values.copy()
+    z = rng.standard_normal(values.shape)
+    return values * np.exp(noise * z - 0.5 * noise * noise)
+
+
+def _drop_missing(values: np.ndarray, missing_fraction: float, rng: np.random.Generator) -> None:
+    """Make a random `missing_fraction` of the valid rows of `values` missing, in place."""
+    if missing_fraction > 0:
+        valid = np.flatnonzero(np.all(np.isfinite(values), axis=1))
+        count = int(round(missing_fraction * valid.size))
+        values[rng.choice(valid, size=count, replace=False)] = np.nan
+
+
 def _apply_realism(
     values: np.ndarray, noise: float, missing_fraction: float, clamp: float | None, seed: int
 ) -> np.ndarray:
     """Noise, random missing values and clamp on (N, 3) f_r; returns a new array."""
-    noise_rng, missing_rng = (
-        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2)
-    )
-    out = values.copy()
-    if noise > 0:
-        z = noise_rng.standard_normal(out.shape)
-        out *= np.exp(noise * z - 0.5 * noise * noise)
-    if missing_fraction > 0:
-        valid = np.flatnonzero(np.all(np.isfinite(out), axis=1))
-        count = int(round(missing_fraction * valid.size))
-        out[missing_rng.choice(valid, size=count, replace=False)] = np.nan
+    noise_rng, missing_rng = _realism_generators(seed)
+    out = _noisy(values, noise, noise_rng)
+    _drop_missing(out, missing_fraction, missing_rng)
     if clamp is not None:
         out = np.minimum(out, clamp)  # NaN stays NaN
     return out
@@ -305,17 +323,25 @@ def measure_merl(
         )
     _check_realism(noise, missing_fraction, clamp)
     name, spec, loaded = resolve_bsdf(bsdf)
-    wi, wo = grid_directions(bin_position)
-    values = _eval_loaded(loaded, wi.reshape(-1, 3), wo.reshape(-1, 3))
-    values = _apply_realism(values, noise, missing_fraction, clamp, seed)
+    wi, wo = (a.reshape(-1, 3) for a in grid_directions(bin_position))
+    noise_rng, missing_rng = _realism_generators(seed)
+    ceiling = None if clamp is None else representable_ceiling(clamp)
+    values = np.empty(wi.shape)
+    for start in range(0, len(wi), MEASURE_CHUNK):  # chunks bound the temporaries' memory
+        cells = slice(start, start + MEASURE_CHUNK)
+        chunk = _noisy(_eval_loaded(loaded, wi[cells], wo[cells]), noise, noise_rng)
+        if clamp is not None:
+            chunk = np.minimum(chunk, clamp)
+        chunk = representable(chunk)
+        if ceiling is not None:  # rounding to storable values must not exceed the clamp
+            chunk = np.minimum(chunk, ceiling)
+        values[cells] = chunk
+    _drop_missing(values, missing_fraction, missing_rng)  # the valid cells of the whole grid
     metadata = _metadata(
         name, spec, bin_position=bin_position, noise=noise, missing_fraction=missing_fraction,
         clamp=clamp, seed=seed,
     )  # fmt: skip
-    values = representable(values.reshape(*MERL_SHAPE, 3))
-    if clamp is not None:  # rounding to storable values must not exceed the clamp
-        values = np.minimum(values, representable_ceiling(clamp))
-    return MERLTable(values, metadata)
+    return MERLTable(values.reshape(*MERL_SHAPE, 3), metadata)
 
 
 def _hemisphere(u_cos: np.ndarray, u_phi: np.ndarray) -> np.ndarray:
