@@ -20,8 +20,11 @@ import numpy as np
 from brdf.merl_grid import grid_directions, shared_cell_weights
 
 from .merge import Groups, group_rows
-from .prepare import FEATURE_FILLS, fitted_rows_mask, padded_length
+from .prepare import FEATURE_FILLS, aligned_empty, fitted_rows_mask, padded_length
 from .separable import SeparableForm
+
+FEATURE_CHUNK = 1 << 17
+"""Rows whose features are computed at once (the features are row by row)."""
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -31,7 +34,7 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 
 def padded(a: np.ndarray, length: int, fill=None) -> np.ndarray:
     """`a` (..., n) padded along its last axis to `length` with `fill` (default 0/False)."""
-    out = np.empty((*a.shape[:-1], length), dtype=a.dtype)
+    out = aligned_empty((*a.shape[:-1], length), a.dtype)  # read by JAX in place
     n = a.shape[-1]
     out[..., :n] = a
     out[..., n:] = (False if a.dtype == bool else 0.0) if fill is None else fill
@@ -70,17 +73,31 @@ class GridGeometry:
 
     def b1_padded(self) -> np.ndarray:
         """(n_padded,) kd's basis a / pi, zero on padding rows."""
-        return self._cached("b1", lambda: _frozen(self.a_padded() / np.pi))
+
+        def compute():
+            b1 = aligned_empty(self.n_padded)
+            np.divide(self.a_padded(), np.pi, out=b1)
+            return _frozen(b1)
+
+        return self._cached("b1", compute)
 
     def padded_features(self, form: SeparableForm) -> dict:
         """`form.features` of the rows, padded (`FEATURE_FILLS`), read-only."""
 
         def compute():
-            features = form.features(self.wi, self.wo)
-            return {
-                k: _frozen(padded(v, self.n_padded, FEATURE_FILLS.get(k)))
-                for k, v in features.items()
-            }
+            out = {}
+            n = len(self)
+            for start in range(0, n, FEATURE_CHUNK):  # chunks bound the temporaries' memory
+                rows = slice(start, min(start + FEATURE_CHUNK, n))
+                for k, v in form.features(self.wi[rows], self.wo[rows]).items():
+                    if k not in out:
+                        out[k] = aligned_empty((*v.shape[:-1], self.n_padded), v.dtype)
+                        fill = FEATURE_FILLS.get(k)
+                        out[k][..., n:] = (
+                            (False if v.dtype == bool else 0.0) if fill is None else fill
+                        )
+                    out[k][..., rows] = v
+            return {k: _frozen(v) for k, v in out.items()}
 
         return self._cached(("features", form.model_name), compute)
 

@@ -140,7 +140,8 @@ def _grid_projection_arrays(problem: Problem, rows: FitRows, grid, dtype, compre
     form = problem.form
     n = len(rows)
     a_pad = grid.a_padded()
-    ya_pad = np.zeros((3, grid.n_padded))
+    ya_pad = aligned_empty((3, grid.n_padded))
+    ya_pad[:, n:] = 0.0
     ya = ya_pad[:, :n]
     np.multiply(a_pad[:n], rows.values.T, out=ya)
     energy = rows.energy  # sum(ya * ya), computed once for the rows (shared by the models)
@@ -154,10 +155,36 @@ def _grid_projection_arrays(problem: Problem, rows: FitRows, grid, dtype, compre
     return cast_arrays(arrays, dtype)
 
 
+ALIGNMENT = 64
+"""Bytes: JAX on the CPU reads a C-contiguous numpy argument so aligned in place; any other
+is copied on every call of a compiled solver (about 10 ms per 22 MB)."""
+
+
+def aligned_empty(shape, dtype=np.float64) -> np.ndarray:
+    """An uninitialised C-contiguous array whose data starts on an `ALIGNMENT` boundary."""
+    dtype = np.dtype(dtype)
+    shape = (shape,) if isinstance(shape, int) else tuple(shape)
+    size = math.prod(shape) * dtype.itemsize
+    buffer = np.empty(size + ALIGNMENT, dtype=np.uint8)
+    offset = -buffer.ctypes.data % ALIGNMENT
+    return buffer[offset : offset + size].view(dtype).reshape(shape)
+
+
+def aligned(a: np.ndarray) -> np.ndarray:
+    """`a` itself when C-contiguous and aligned (`ALIGNMENT`), else an aligned copy."""
+    if a.flags.c_contiguous and a.ctypes.data % ALIGNMENT == 0:
+        return a
+    out = aligned_empty(a.shape, a.dtype)
+    out[...] = a
+    return out
+
+
 def cast_arrays(arrays: dict, dtype) -> dict:
+    """The arrays as the solver reads them: floats in `dtype`, each aligned (`aligned`)."""
+
     def cast(a):
         a = np.asarray(a)
-        return np.require(a, dtype=dtype, requirements="C") if a.dtype.kind == "f" else a
+        return aligned(a.astype(dtype, copy=False) if a.dtype.kind == "f" else a)
 
     return jax.tree_util.tree_map(cast, arrays)
 
