@@ -5,7 +5,15 @@ Mitsuba is loaded only when a function here first needs it (`load_mitsuba`).
 
 from ._mitsuba import VARIANT, load_mitsuba
 from .catalog import CATALOG, Material, get_material
-from .compare import Comparison, compare, errors_markdown, select_fits, write_errors
+from .compare import (
+    Comparison,
+    RenderedComparison,
+    compare,
+    errors_markdown,
+    render_comparison,
+    select_fits,
+    write_errors,
+)
 from .gonio import eval_bsdf, measure_merl, measure_samples
 from .images import (
     error_map,
@@ -37,6 +45,7 @@ __all__ = [
     "Material",
     "Reference",
     "RenderSettings",
+    "RenderedComparison",
     "SceneSpec",
     "SceneUsage",
     "Substitution",
@@ -65,6 +74,7 @@ __all__ = [
     "register_plugins",
     "relative_l2",
     "render",
+    "render_comparison",
     "resolve_reference",
     "rmse",
     "select_fits",

@@ -121,6 +121,34 @@ def _error_record(ref: Reference, fit: FitToRender, scene: str, errors, seconds,
     }
 
 
+@dataclass(frozen=True)
+class RenderedComparison:
+    """The renders and error records of `render_comparison`, nothing written yet: `write`
+    writes them (images, side-by-side figures, errors) and returns the `Comparison`."""
+
+    reference: Reference
+    fits: tuple[FitToRender, ...]
+    scenes: tuple[str, ...]
+    images: Mapping[tuple[str, str], np.ndarray] = field(repr=False)
+    errors: tuple[Mapping, ...]
+    settings: RenderSettings
+    out_dir: Path
+    exposure: float = 0.0
+    force: bool = True
+
+    @property
+    def material_dir(self) -> Path:
+        return self.out_dir / safe_file_name(self.reference.material)
+
+    def figure_path(self, scene: str) -> Path:
+        """Where `write` puts the side-by-side figure of `scene`."""
+        return self.material_dir / f"{scene}.compare.png"
+
+    def write(self) -> Comparison:
+        paths = _write_comparison(self)
+        return Comparison(self.errors, tuple(paths), self.images)
+
+
 def compare(
     reference: str | os.PathLike | Reference,
     records: Sequence[Mapping],
@@ -141,6 +169,26 @@ def compare(
     model, ``<scene>.compare.png`` (side by side), and `out_dir/errors.json` + ``errors.md``.
     Reference and fits share the settings' seed and spp.
     """
+    return render_comparison(
+        reference, records, scenes, models=models, settings=settings, out_dir=out_dir,
+        exposure=exposure, progress=progress, force=force,
+    ).write()  # fmt: skip
+
+
+def render_comparison(
+    reference: str | os.PathLike | Reference,
+    records: Sequence[Mapping],
+    scenes: Sequence[str] | str = (DEFAULT_SCENE,),
+    *,
+    models: Sequence[str] | None = None,
+    settings: RenderSettings = DEFAULT_COMPARE_SETTINGS,
+    out_dir: str | os.PathLike,
+    exposure: float = 0.0,
+    progress: bool = True,
+    force: bool = True,
+) -> RenderedComparison:
+    """The renders and errors of `compare`, written by the result's `write` (so that a
+    caller can write them while it renders something else)."""
     scene_names = parse_scene_list(scenes)
     ref = resolve_reference(reference)
     fits = select_fits(records, ref.names, models)
@@ -177,9 +225,10 @@ def compare(
             for f in fits:
                 e = image_errors(reference_image, images[scene_name, f.label])
                 errors.append(_error_record(ref, f, scene_name, e, seconds, settings))
-    paths = _write_comparison(out, material_dir, ref, fits, scene_names, images, errors,
-                              settings, exposure, force)  # fmt: skip
-    return Comparison(tuple(errors), tuple(paths), images)
+    return RenderedComparison(
+        ref, tuple(fits), tuple(scene_names), images, tuple(errors), settings, out, exposure,
+        force,
+    )  # fmt: skip
 
 
 def _is_terminal() -> bool:
@@ -188,33 +237,32 @@ def _is_terminal() -> bool:
     return sys.stderr.isatty()
 
 
-def _write_comparison(out, material_dir, ref, fits, scene_names, images, errors, settings,
-                      exposure, force) -> list[Path]:  # fmt: skip
-    prepare_output_dir(material_dir)
+def _write_comparison(c: RenderedComparison) -> list[Path]:
+    prepare_output_dir(c.material_dir)
     paths: list[Path] = []
-    width, height = settings.resolution
-    for (scene_name, label), image in images.items():
-        exr_path = material_dir / f"{scene_name}.{safe_file_name(label)}.exr"
-        png_path = material_dir / f"{scene_name}.{safe_file_name(label)}.png"
-        write_exr(exr_path, image, force=force)
-        write_png(png_path, image, exposure=exposure, force=force)
+    width, height = c.settings.resolution
+    for (scene_name, label), image in c.images.items():
+        exr_path = c.material_dir / f"{scene_name}.{safe_file_name(label)}.exr"
+        png_path = c.material_dir / f"{scene_name}.{safe_file_name(label)}.png"
+        write_exr(exr_path, image, force=c.force)
+        write_png(png_path, image, exposure=c.exposure, force=c.force)
         paths += [exr_path, png_path]
-    for scene_name in scene_names:
-        figure_path = material_dir / f"{scene_name}.compare.png"
-        scene_errors = {e["label"]: e for e in errors if e["scene"] == scene_name}
+    for scene_name in c.scenes:
+        figure_path = c.figure_path(scene_name)
+        scene_errors = {e["label"]: e for e in c.errors if e["scene"] == scene_name}
         write_side_by_side(
             figure_path,
-            images[scene_name, REFERENCE_LABEL],
-            {f.label: images[scene_name, f.label] for f in fits},
+            c.images[scene_name, REFERENCE_LABEL],
+            {f.label: c.images[scene_name, f.label] for f in c.fits},
             {label: {**e, "psnr": math.inf if e["psnr"] is None else e["psnr"]}
              for label, e in scene_errors.items()},
-            title=f"{ref.material} - {scene_name} ({width}x{height}, {settings.spp} spp, "
-            f"seed {settings.seed})",
-            exposure=exposure,
-            force=force,
+            title=f"{c.reference.material} - {scene_name} ({width}x{height}, "
+            f"{c.settings.spp} spp, seed {c.settings.seed})",
+            exposure=c.exposure,
+            force=c.force,
         )  # fmt: skip
         paths.append(figure_path)
-    return paths + write_errors(out, errors, force=force)
+    return paths + write_errors(c.out_dir, c.errors, force=c.force)
 
 
 def errors_markdown(errors: Sequence[Mapping]) -> str:

@@ -8,15 +8,21 @@ arguments). For each material it
 2. fits every requested model (`fitting.engine.fit`) and evaluates each fit under every
    metric of `fitting.metrics` on the same samples (`metric_losses`);
 3. draws lobe plots in the plane of incidence and theta_h x theta_d slices (`fitting.plots`);
-4. renders the reference and each fit side by side (`scenes.render.compare`).
+4. renders the reference and each fit side by side (`scenes.compare.render_comparison`);
+5. draws the best fit through OpenGL beside its Mitsuba render.
+
+Every figure and image file is drawn and written on one drawing thread (matplotlib, PNG and
+EXR encoding) while the main thread goes on with the next stage or material (Mitsuba, JAX
+and OpenGL release the GIL while they compute): the report takes about the time of its
+longer half instead of their sum.
 
 A material whose stage raises is reported with its error; the others go on. Outputs (all
 written atomically, paths relative to `out_dir`): ``index.md``, ``index.html`` (self-contained:
 inline CSS, relative image links, no scripts), ``params.json/.csv/.md`` (as ``brdf-fit fit``
 writes them), ``metric_losses.json``, ``figures/*.png`` and ``renders/`` (as ``brdf-fit render``
 writes it, with one ``errors.json`` for all materials). Everything except the measured stage
-times is deterministic for a seed. `_report_material` is long on purpose: its four stages
-are closures over one material's state, run in order.
+times is deterministic for a seed (the drawing thread takes its work in order).
+`_report_material` is long on purpose: its stages are closures over one material's state.
 """
 
 from __future__ import annotations
@@ -26,7 +32,8 @@ import json
 import os
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,10 +45,10 @@ from fitting import FitOptions, fit, write_tables
 from fitting.tables import params_rows
 from scenes import (
     RenderSettings,
-    compare,
     image_errors,
     load_table,
     parse_scene_list,
+    render_comparison,
     table_reference,
     write_errors,
 )
@@ -143,9 +150,11 @@ class ReportPlan:
         }
 
 
-def _report_material(spec: str, plan: ReportPlan, out: Path, bar) -> MaterialReport:
-    """Run the four stages for one material; a stage that raises is recorded, and the
-    stages that need its output are skipped."""
+def _report_material(spec: str, plan: ReportPlan, out: Path, bar, drawer) -> Callable:
+    """Run the stages for one material; a stage that raises is recorded, and the stages that
+    need its output are skipped. The figures (lobes, slices, the side-by-side renders, the
+    real-time figure) are drawn and written by `drawer`, a one-thread executor, while this
+    thread goes on; returns the function that waits for them and gives the `MaterialReport`."""
     name, family, description = _material_info(spec)
     stage_s: dict[str, float] = {}
     errors: list[str] = []
@@ -155,9 +164,9 @@ def _report_material(spec: str, plan: ReportPlan, out: Path, bar) -> MaterialRep
     data: dict[str, object] = {}
     render_errors: list[Mapping] = []
     realtime: dict[str, object] = {}
+    drawing: list = []
 
-    def run_stage(stage: str, work) -> bool:
-        bar.set_postfix_str(f"{name}: {stage}")
+    def timed(stage: str, work) -> bool:
         start = time.perf_counter()
         try:
             work()
@@ -166,8 +175,19 @@ def _report_material(spec: str, plan: ReportPlan, out: Path, bar) -> MaterialRep
             errors.append(f"{stage}: {type(exc).__name__}: {exc}")
             return False
         finally:
-            stage_s[stage] = time.perf_counter() - start
+            stage_s[stage] = stage_s.get(stage, 0.0) + time.perf_counter() - start
+
+    def run_stage(stage: str, work) -> bool:
+        bar.set_postfix_str(f"{name}: {stage}")
+        try:
+            return timed(stage, work)
+        finally:
             bar.update(1)
+
+    def draw(work) -> None:
+        """`work` (drawing and writing figures and images) on the drawing thread: the
+        "plots" stage, whose time only that thread adds to."""
+        drawing.append(drawer.submit(timed, "plots", work))
 
     def synthesis() -> None:
         table = load_table(spec, bin_position=plan.bin_position, seed=plan.settings.seed)
@@ -184,15 +204,15 @@ def _report_material(spec: str, plan: ReportPlan, out: Path, bar) -> MaterialRep
             fits.append(result)
             losses[result.model] = metric_losses(result.model, result.params, samples)
 
-    def plotting() -> None:
+    def plotting(table, fitted) -> None:
         figure_dir = out / "figures"
         figure_dir.mkdir(exist_ok=True)
         lobes = lobe_figure(
-            data["table"], fits, scale=plan.lobe_scale,
+            table, fitted, scale=plan.lobe_scale,
             title=f"{name}: f_r cos(theta_i) in the plane of incidence",
         )  # fmt: skip
         slices = slice_figure(
-            data["table"], fits, scale=plan.slice_scale,
+            table, fitted, scale=plan.slice_scale,
             title=f"{name}: theta_h x theta_d slice at phi_d = 90 deg",
         )  # fmt: skip
         for kind, figure in (("lobes", lobes), ("slices", slices)):
@@ -201,34 +221,47 @@ def _report_material(spec: str, plan: ReportPlan, out: Path, bar) -> MaterialRep
             figures[kind] = path.relative_to(out).as_posix()
 
     def rendering() -> None:
-        comparison = compare(
+        rendered = render_comparison(
             data["reference"], [f.to_record() for f in fits], list(plan.scenes),
             models=[f.model for f in fits], settings=plan.settings, out_dir=out / "renders",
             progress=False,
         )  # fmt: skip
-        data["comparison"] = comparison
-        render_errors.extend(comparison.errors)
-        for path in comparison.paths:
-            if path.name.endswith(".compare.png"):
-                scene = path.name.removesuffix(".compare.png")
-                figures[f"render:{scene}"] = path.relative_to(out).as_posix()
+        data["comparison"] = rendered
+        render_errors.extend(rendered.errors)
+
+        def write() -> None:
+            rendered.write()
+            for scene in rendered.scenes:
+                figures[f"render:{scene}"] = rendered.figure_path(scene).relative_to(out).as_posix()
+
+        draw(write)
 
     def real_time() -> None:
-        realtime.update(_real_time(name, fits, plan, data["comparison"], out, figures))
+        realtime.update(_real_time(name, fits, plan, data["comparison"], out, figures, draw))
 
     if run_stage("synthesis", synthesis) and run_stage("fit", fitting):
-        run_stage("plots", plotting)
+        table, fitted = data["table"], tuple(fits)
+        draw(lambda: plotting(table, fitted))
+        bar.update(1)
         if plan.scenes and run_stage("render", rendering):
             run_stage("realtime", real_time)
-    return MaterialReport(
-        name, family, description, tuple(fits), losses, tuple(render_errors), figures, stage_s,
-        tuple(errors), realtime,
-    )  # fmt: skip
+
+    def finish() -> MaterialReport:
+        for done in drawing:  # one thread, in order: the figures come in the order above
+            done.result()
+        ordered = sorted(errors, key=lambda e: STAGES.index(e.split(":", 1)[0]))
+        return MaterialReport(
+            name, family, description, tuple(fits), losses, tuple(render_errors), figures,
+            stage_s, tuple(ordered), realtime,
+        )  # fmt: skip
+
+    return finish
 
 
-def _real_time(name: str, fits, plan: ReportPlan, comparison, out: Path, figures: dict) -> dict:
+def _real_time(name: str, fits, plan: ReportPlan, comparison, out: Path, figures: dict,
+               draw) -> dict:  # fmt: skip
     """The best model drawn through OpenGL in the first scene beside its Mitsuba render: the
-    figure (raster | Mitsuba | error) and its errors."""
+    figure (raster | Mitsuba | error, drawn by `draw`) and its errors."""
     from scenes.raster import RasterOptions, rasterize
     from scenes.raster_outputs import comparison_figure
 
@@ -239,11 +272,16 @@ def _real_time(name: str, fits, plan: ReportPlan, comparison, out: Path, figures
     raster = rasterize(scene, model, dict(fit.params), options)
     errors = image_errors(comparison.images[scene, model], raster.image)
     path = out / "renders" / safe_file_name(name) / f"{scene}.{safe_file_name(model)}.realtime.png"
-    figure = comparison_figure(raster.image, comparison.images[scene, model],
-                               {**errors, "psnr": json_number(errors["psnr"])},
-                               f"{name} - {model} in {scene}: OpenGL | Mitsuba")  # fmt: skip
-    save_figure(figure, path)
-    figures[f"realtime:{scene}"] = path.relative_to(out).as_posix()
+    mitsuba = comparison.images[scene, model]
+
+    def write() -> None:
+        figure = comparison_figure(raster.image, mitsuba,
+                                   {**errors, "psnr": json_number(errors["psnr"])},
+                                   f"{name} - {model} in {scene}: OpenGL | Mitsuba")  # fmt: skip
+        save_figure(figure, path)
+        figures[f"realtime:{scene}"] = path.relative_to(out).as_posix()
+
+    draw(write)
     return {"model": model, "scene": scene, "psnr": errors["psnr"],
             "relative_l2": errors["relative_l2"], "raster_s": raster.setup_s + raster.draw_s}  # fmt: skip
 
@@ -285,13 +323,18 @@ def build_report(
     )  # fmt: skip
     out = prepare_output_dir(out_dir)
     steps = len(STAGES) if plan.scenes else len(STAGES) - len(RENDER_STAGES)
-    reports: list[MaterialReport] = []
     show = progress and sys.stderr.isatty()
-    with tqdm(total=len(specs) * steps + 1, desc="report", unit="stage", disable=not show,
-              leave=False) as bar:  # fmt: skip
+    with (
+        tqdm(total=len(specs) * steps + 1, desc="report", unit="stage", disable=not show,
+             leave=False) as bar,
+        ThreadPoolExecutor(max_workers=1, thread_name_prefix="report-figures") as drawer,
+    ):  # fmt: skip
+        finishing = []
         for k, spec in enumerate(specs):
-            reports.append(_report_material(spec, plan, out, bar))
+            finishing.append(_report_material(spec, plan, out, bar, drawer))
             bar.update((k + 1) * steps - bar.n)  # stages skipped after a failure
+        bar.set_postfix_str("figures")
+        reports = [finish() for finish in finishing]
         bar.set_postfix_str("writing")
         report = _write_report(out, reports, plan.describe(specs), t_start)
         bar.update(1)

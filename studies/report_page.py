@@ -237,8 +237,9 @@ def document(
         Table(
             ("material", "family", *(f"{s} (s)" for s in STAGES), "total (s)"),
             tuple(rows),
-            f"Wall time of each stage in seconds (fit includes compilation). Whole report: "
-            f"{total_s:.1f} s.",
+            "Seconds of each stage (fit includes compilation). The plots stage (every "
+            "figure and image file) runs on a drawing thread beside the next stages, so the "
+            f"stages add up to more than the whole report's wall time: {total_s:.1f} s.",
         )
     )
     blocks.append(Heading(2, "Versions"))

@@ -12,6 +12,7 @@ import pytest
 
 from cli import main
 from fitting.tables import params_markdown, read_params
+from scenes import RenderSettings
 from studies.page import linked_paths
 from studies.report import build_report
 from studies.report_model import best_model
@@ -109,6 +110,27 @@ def test_report_failed_material_is_reported_and_the_others_go_on(tmp_path):
     md = report.index_md.read_text()
     assert "synthesis: DataFormatError" in md and "Failed (see below): broken" in md
     assert "synthesis: DataFormatError" in report.index_html.read_text()
+
+
+def test_report_figure_failing_on_the_drawing_thread_is_recorded(tmp_path, monkeypatch):
+    import studies.report as report_module
+
+    def broken_figure(*args, **kwargs):
+        raise RuntimeError("no lobes today")
+
+    monkeypatch.setattr(report_module, "lobe_figure", broken_figure)
+    report = build_report(
+        [MATERIAL], out_dir=tmp_path / "out", models=["lambert"], scenes=("three-lights",),
+        settings=RenderSettings(2, (16, 16), 3), stride=15, progress=False,
+    )  # fmt: skip
+    (material,) = report.materials
+    assert material.errors == ("plots: RuntimeError: no lobes today",)
+    # the stages after it ran, and their figures (drawn on the same thread) were written
+    assert "lobes" not in material.figures
+    assert set(material.figures) == {"render:three-lights", "realtime:three-lights"}
+    for path in material.figures.values():
+        assert (tmp_path / "out" / path).is_file()
+    assert material.stage_s["plots"] > 0 and material.realtime["model"] == "lambert"
 
 
 def test_report_bad_arguments_exit_2_before_any_output(tmp_path, capsys):
