@@ -44,15 +44,22 @@ def padded(a: np.ndarray, length: int, fill=None) -> np.ndarray:
 @dataclass(frozen=True, eq=False)
 class GridGeometry:
     """The fitted rows of the full MERL grid at one bin position and cut-off (see the
-    module docstring): `index` of the fitted cells, their directions and weights, the
-    padded length, and per separable form its padded features and groups (on first use)."""
+    module docstring): `index` of the fitted cells, their cos(theta_i) and weights, the
+    padded length, and per separable form its padded features and groups (on first use).
+    Their directions are gathered from the grid's when asked for (`directions`), not held."""
 
+    bin_position: str
     index: np.ndarray
-    wi: np.ndarray
-    wo: np.ndarray
+    cos_i: np.ndarray
     weight: np.ndarray
     n_padded: int
     _cache: dict = field(default_factory=dict, repr=False)
+
+    def directions(self, rows: slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
+        """(wi, wo) (n, 3) of the fitted `rows`, gathered from the grid's directions."""
+        index = self.index[rows]
+        return tuple(np.take(a.reshape(-1, 3), index, axis=0)
+                     for a in grid_directions(self.bin_position))  # fmt: skip
 
     def __len__(self) -> int:
         return len(self.index)
@@ -67,7 +74,7 @@ class GridGeometry:
 
         def compute():
             root_w = np.sqrt(self.weight / (3.0 * float(self.weight.sum())))
-            return _frozen(padded(root_w * self.wi[:, 2], self.n_padded))
+            return _frozen(padded(root_w * self.cos_i, self.n_padded))
 
         return self._cached("a", compute)
 
@@ -89,7 +96,7 @@ class GridGeometry:
             n = len(self)
             for start in range(0, n, FEATURE_CHUNK):  # chunks bound the temporaries' memory
                 rows = slice(start, min(start + FEATURE_CHUNK, n))
-                for k, v in form.features(self.wi[rows], self.wo[rows]).items():
+                for k, v in form.features(*self.directions(rows)).items():
                     if k not in out:
                         out[k] = aligned_empty((*v.shape[:-1], self.n_padded), v.dtype)
                         fill = FEATURE_FILLS.get(k)
@@ -119,9 +126,9 @@ def grid_geometry(bin_position: str, cutoff_deg: float) -> GridGeometry:
     weights = shared_cell_weights().reshape(-1)
     index = np.flatnonzero(fitted_rows_mask(wi, wo, weights, cutoff_deg))
     return GridGeometry(
+        bin_position=bin_position,
         index=_frozen(index),
-        wi=_frozen(np.take(wi, index, axis=0)),
-        wo=_frozen(np.take(wo, index, axis=0)),
+        cos_i=_frozen(np.take(wi[:, 2], index)),
         weight=_frozen(np.take(weights, index)),
         n_padded=padded_length(len(index)),
     )

@@ -95,7 +95,7 @@ def solver_arrays(problem: Problem, rows: FitRows, dtype, *, compress: bool = Tr
     grid = rows.grid if rows.grid is not None and rows.weight is rows.grid.weight else None
     if grid is not None and problem.projection:
         return _grid_projection_arrays(problem, rows, grid, dtype, compress)
-    wi, wo, values, weight = rows.wi, rows.wo, rows.values, rows.weight
+    (wi, wo), values, weight = rows.directions(), rows.values, rows.weight
     n = len(values)
     total = float(weight.sum())
     cos_i = wi[:, 2]
@@ -194,21 +194,32 @@ class FitRows:
     """The fitted samples, float64: directions (n, 3), values (n, 3) f_r, weights (n,)
     (the samples' weights times the extra weights)."""
 
-    wi: np.ndarray
-    wo: np.ndarray
+    wi: np.ndarray | None
+    wo: np.ndarray | None
     values: np.ndarray
     weight: np.ndarray
     grid: GridGeometry | None = None
-    """Set when the rows are the full MERL grid's fitted cells (`fitting.grid`): `wi`, `wo`
-    and `weight` are then its shared read-only arrays."""
+    """Set when the rows are the full MERL grid's fitted cells (`fitting.grid`): `weight` is
+    then its shared read-only array, and `wi`, `wo` are None (`directions` gathers them)."""
 
     def __len__(self) -> int:
         return len(self.values)
 
+    def directions(self, step: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """(wi, wo) of every `step`-th row."""
+        rows = slice(None, None, step)
+        if self.wi is None:
+            return self.grid.directions(rows)
+        return self.wi[rows], self.wo[rows]
+
+    @property
+    def cos_i(self) -> np.ndarray:
+        return self.grid.cos_i if self.wi is None else self.wi[:, 2]
+
     def every(self, step: int) -> FitRows:
         """A regular subsample: every `step`-th row."""
         sub = slice(None, None, step)
-        return FitRows(self.wi[sub], self.wo[sub], self.values[sub], self.weight[sub])
+        return FitRows(*self.directions(step), self.values[sub], self.weight[sub])
 
     @functools.cached_property
     def largest(self) -> float:
@@ -220,7 +231,7 @@ class FitRows:
     @functools.cached_property
     def energy(self) -> float:
         """The ngan loss of a zero fit: sum w (y cos_i)^2 / (3 sum w)."""
-        total = np.einsum("i,ij,ij->", self.weight * self.wi[:, 2] ** 2, self.values, self.values)
+        total = np.einsum("i,ij,ij->", self.weight * self.cos_i**2, self.values, self.values)
         return float(total / (3.0 * self.weight.sum()))
 
 
@@ -243,7 +254,7 @@ def fit_rows(samples, extra_weights, cutoff_deg: float, material: str) -> FitRow
         grid = grid_geometry(position, float(cutoff_deg))
         values = np.take(samples.values, grid.index, axis=0)
         if np.isfinite(values).all():  # every fitted cell measured: the grid's own rows
-            return FitRows(grid.wi, grid.wo, values, grid.weight, grid)
+            return FitRows(None, None, values, grid.weight, grid)
     mask = fitted_mask(samples, extra_weights, cutoff_deg)
     if not mask.any():
         raise FitError(
