@@ -47,8 +47,9 @@ EXACT_SUM_RTOL = 1e-6
 
 
 def _loss_derivatives(problem: Problem, data: dict):
-    """(u (p,) -> (L, gradient (p,), Hessian (p, p)) of the projected loss, u -> (the
-    closed-form coefficients, L)): both from one pass over the rows."""
+    """(u (p,) -> (L, gradient (p,), Hessian (p, p), the sums S and their Jacobian and
+    Hessian) of the projected loss, from one pass over the rows; (those sums at u, delta) ->
+    (the closed-form coefficients, L) at u + delta, from no pass)."""
     if problem.form.n_columns > 2:
         return _column_loss_derivatives(problem, data)
     _, transforms = residual_fn(problem)
@@ -90,13 +91,19 @@ def _loss_derivatives(problem: Problem, data: dict):
             axis=1,
         )  # (5, p, p)
         s_uu = s_uu.at[1].add(2.0 * products)
-        value, f_s = jax.value_and_grad(loss_of_sums)(sums(b2, b2))
-        f_ss = jax.hessian(loss_of_sums)(sums(b2, b2))
+        s = sums(b2, b2)
+        value, f_s = jax.value_and_grad(loss_of_sums)(s)
+        f_ss = jax.hessian(loss_of_sums)(s)
         hessian = s_u.T @ f_ss @ s_u + jnp.einsum("a,ajk->jk", f_s, s_uu)
-        return value, f_s @ s_u, hessian
+        return value, f_s @ s_u, hessian, (s, s_u, s_uu)
 
-    def final(u):
-        s = sums(lobe(u), lobe(u))
+    def final(taylor, delta):
+        """The coefficients and loss at u + delta from the sums and their derivatives at u
+        (`derivatives(u)[3]`): delta is 0 or a last step below the tolerance, so the
+        second-order expansion is exact to rounding (its error is O(|delta|^3)), and no
+        pass over the rows is needed."""
+        s, s_u, s_uu = taylor
+        s = s + s_u @ delta + 0.5 * jnp.einsum("ajk,j,k->a", s_uu, delta, delta)
         return nnls2(g11, s[0], s[1], h1, s[2:]), loss_of_sums(s)
 
     return derivatives, final
@@ -129,7 +136,7 @@ def _column_loss_derivatives(problem: Problem, data: dict):
         value, f_s = jax.value_and_grad(loss_of_sums)(s)
         f_ss = jax.hessian(loss_of_sums)(s)
         hessian = s_u.T @ f_ss @ s_u + jnp.einsum("a,ajk->jk", f_s, s_uu)
-        return value, f_s @ s_u, hessian
+        return value, f_s @ s_u, hessian, (s, s_u, s_uu)
 
     return derivatives, None  # the final loss: the summed squared residual (see newton_solve)
 
@@ -148,7 +155,8 @@ def _direction(gradient, hessian):
 
 
 def _search(derivatives, u_start, atol, rtol, max_steps):
-    """The safeguarded Newton search from `u_start`: (u, steps, converged).
+    """The safeguarded Newton search from `u_start`: (u, steps, converged, expansion), the
+    last (the derivatives' fourth output at the last point evaluated, u minus that point).
 
     One loop that evaluates the derivatives at one point per pass (the start, then each
     trial), so that they are traced once. An accepted trial (a lower loss) ends a step; a
@@ -157,11 +165,14 @@ def _search(derivatives, u_start, atol, rtol, max_steps):
     or when the accepted step is below the tolerance or the gradient vanishes, it has
     converged."""
     half_pi = jnp.asarray(jnp.pi / 2, u_start.dtype)
-    value0, gradient0, hessian0 = jax.eval_shape(derivatives, u_start)
-    zeros = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), (gradient0, hessian0))
+    value0, gradient0, hessian0, taylor0 = jax.eval_shape(derivatives, u_start)
+    zeros = jax.tree_util.tree_map(
+        lambda s: jnp.zeros(s.shape, s.dtype), (gradient0, hessian0, taylor0)
+    )
     carry = {
         "u": u_start, "value": jnp.asarray(jnp.inf, value0.dtype), "gradient": zeros[0],
-        "hessian": zeros[1], "trial": u_start, "halve": jnp.zeros_like(u_start),
+        "hessian": zeros[1], "taylor": zeros[2], "at": u_start, "trial": u_start,
+        "halve": jnp.zeros_like(u_start),
         "started": jnp.asarray(False), "tries": jnp.asarray(0), "steps": jnp.asarray(0),
         "done": jnp.asarray(False), "stop": jnp.asarray(False),
     }  # fmt: skip
@@ -169,7 +180,7 @@ def _search(derivatives, u_start, atol, rtol, max_steps):
     def tolerance(u):
         return atol + rtol * jnp.max(jnp.abs(u))
 
-    def accepted(c, value, gradient, hessian):
+    def accepted(c, value, gradient, hessian, taylor):
         start = ~c["started"]
         moved = jnp.max(jnp.abs(c["trial"] - c["u"]))
         converged = ~start & ((moved <= tolerance(c["u"])) | jnp.all(gradient == 0))
@@ -182,7 +193,8 @@ def _search(derivatives, u_start, atol, rtol, max_steps):
         take_small = more & small
         return {
             "u": jnp.where(take_small, last, u), "value": value, "gradient": gradient,
-            "hessian": hessian, "trial": last, "halve": direction * 0.5, "started": True,
+            "hessian": hessian, "taylor": taylor, "at": u, "trial": last,
+            "halve": direction * 0.5, "started": True,
             "tries": jnp.asarray(1), "steps": steps + jnp.where(take_small, 1, 0),
             "done": converged | take_small, "stop": ~more | small,
         }  # fmt: skip
@@ -200,17 +212,17 @@ def _search(derivatives, u_start, atol, rtol, max_steps):
         }
 
     def body(c):
-        value, gradient, hessian = derivatives(c["trial"])
+        value, gradient, hessian, taylor = derivatives(c["trial"])
         lower = ~c["started"] | (value < c["value"])
         return jax.lax.cond(
             lower,
-            lambda _: accepted(c, value, gradient, hessian),
+            lambda _: accepted(c, value, gradient, hessian, taylor),
             lambda _: rejected(c),
             None,
         )
 
     out = jax.lax.while_loop(lambda c: ~c["stop"], body, carry)
-    return out["u"], out["steps"], out["done"]
+    return out["u"], out["steps"], out["done"], (out["taylor"], out["u"] - out["at"])
 
 
 def newton_solve(u0: dict, data: dict, problem: Problem) -> dict:
@@ -219,17 +231,18 @@ def newton_solve(u0: dict, data: dict, problem: Problem) -> dict:
     derivatives, final = _loss_derivatives(problem, data)
     atol, rtol = problem.solver.atol, problem.solver.rtol
     u_start = jnp.stack([jnp.asarray(u0[n]) for n in names])
-    u, steps, done = _search(derivatives, u_start, atol, rtol, problem.max_steps)
+    u, steps, done, expansion = _search(derivatives, u_start, atol, rtol, problem.max_steps)
     _, transforms = residual_fn(problem)
     u_dict = dict(zip(names, u, strict=True))
-    # The loss from the five sums, as the search saw it: one pass, where summing the
-    # squared residual takes two. That form loses digits as the loss nears rounding level
-    # (an exact fit), where the squared residual is summed instead.
+    # The loss from the five sums, as the search saw them (expanded to a last step below
+    # the tolerance): no pass over the rows, where summing the squared residual takes two.
+    # That form loses digits as the loss nears rounding level (an exact fit), where the
+    # squared residual is summed instead.
     shape = physical(transforms, u_dict, data)
     if final is None:  # k > 2 columns (GGX): summed from the residual, as before
         params, loss, rmse, rel = losses(problem, shape, data)
         return _outputs(u_dict, params, loss, rmse, rel, steps, done)
-    coefficients, loss = final(u)
+    coefficients, loss = final(*expansion)
     loss = jax.lax.cond(
         loss > EXACT_SUM_RTOL * data["energy"],
         lambda _: loss,
