@@ -1,40 +1,68 @@
 """The Mitsuba side: data synthesis, plugins, scenes, renders, comparisons and scene usage.
 
-Mitsuba is loaded only when a function here first needs it (`load_mitsuba`).
+Mitsuba is loaded only when a function here first needs it (`load_mitsuba`). The names
+below are imported from their modules on first use (PEP 562), so that a command that needs
+one small module (`brdf-fit materials`: `scenes.catalog`) does not import the others.
 """
 
-from ._mitsuba import VARIANT, load_mitsuba
-from .catalog import CATALOG, Material, get_material
-from .compare import (
-    Comparison,
-    RenderedComparison,
-    compare,
-    errors_markdown,
-    render_comparison,
-    select_fits,
-    write_errors,
-)
-from .gonio import eval_bsdf, measure_merl, measure_samples
-from .images import (
-    error_map,
-    image_errors,
-    psnr,
-    read_exr,
-    relative_l2,
-    rmse,
-    side_by_side_figure,
-    tone_map,
-    write_exr,
-    write_png,
-    write_side_by_side,
-)
-from .plugins import model_bsdf_dict, register_plugins, table_bsdf_dict
-from .render import Reference, render, resolve_reference, table_reference
-from .scene_defs import DEFAULT_SCENE, SCENES, SceneSpec, get_scene, parse_scene_list
-from .settings import RenderSettings, check_resolution, check_spp
-from .sources import load_reflectance, load_table, synthesize
-from .substitution import Substitution, measure_substitution
-from .usage import SceneUsage, compute_usage, load_usage, read_usage, write_usage
+from __future__ import annotations
+
+import importlib
+
+_SOURCES: dict[str, tuple[str, ...]] = {
+    "_mitsuba": ("VARIANT", "load_mitsuba"),
+    "catalog": ("CATALOG", "Material", "get_material"),
+    "compare": (
+        "Comparison",
+        "RenderedComparison",
+        "compare",
+        "errors_markdown",
+        "render_comparison",
+        "select_fits",
+        "write_errors",
+    ),
+    "gonio": ("eval_bsdf", "measure_merl", "measure_samples"),
+    "images": (
+        "error_map",
+        "image_errors",
+        "psnr",
+        "read_exr",
+        "relative_l2",
+        "rmse",
+        "side_by_side_figure",
+        "tone_map",
+        "write_exr",
+        "write_png",
+        "write_side_by_side",
+    ),
+    "plugins": ("model_bsdf_dict", "register_plugins", "table_bsdf_dict"),
+    "render": ("Reference", "render", "resolve_reference", "table_reference"),
+    "scene_defs": ("DEFAULT_SCENE", "SCENES", "SceneSpec", "get_scene", "parse_scene_list"),
+    "settings": ("RenderSettings", "check_resolution", "check_spp"),
+    "sources": ("load_reflectance", "load_table", "synthesize"),
+    "substitution": ("Substitution", "measure_substitution"),
+    "usage": ("SceneUsage", "compute_usage", "load_usage", "read_usage", "write_usage"),
+}
+_MODULE_OF = {name: module for module, names in _SOURCES.items() for name in names}
+
+# Named like their modules: imported now, so that the import of the module (which sets the
+# package's attribute to the module) cannot shadow them.
+from .compare import compare  # noqa: E402
+from .render import render  # noqa: E402
+
+
+def __getattr__(name: str):
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module 'scenes' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_MODULE_OF})
+
 
 __all__ = [
     "CATALOG",
