@@ -3,45 +3,67 @@
 Conventions: local shading frame with z the normal; `wi` towards the light, `wo` towards
 the viewer, both unit and pointing away from the surface; `eval` returns f_r in 1/sr
 without the cosine, linear RGB, exactly 0 when either direction is at or below the horizon.
-Importing this package does not load Mitsuba.
+Importing this package does not load Mitsuba, JAX or numpy: its names are imported from
+their modules on first use (PEP 562), so that commands that do no numerics answer at once.
 """
 
-from ._geometry import COS_FLOOR
-from ._model import BRDFModel, Parameter, Params
-from .errors import (
-    BRDFError,
-    DataFormatError,
-    FitError,
-    InvalidParameterError,
-    LLVMUnavailableError,
-    OutputError,
-    UnknownNameError,
-)
-from .inputs import (
-    InputWarning,
-    check_input_file,
-    check_name,
-    name_from_filename,
-    open_input,
-    parse_json_text,
-    read_json_file,
-    read_npz,
-)
-from .merl import (
-    BIN_POSITIONS,
-    MERL_SHAPE,
-    MERLTable,
-    cell_weights,
-    grid_directions,
-    lookup,
-    merl_indices,
-    read_merl,
-    write_merl,
-)
-from .microfacet import ggx_d, smith_visibility
-from .outputs import check_output_dir, check_output_file, prepare_output_dir, replace_together
-from .registry import DEFAULT_MODELS, MODELS, get_model, parse_model_list
-from .samples import Samples, read_samples, write_samples
+from __future__ import annotations
+
+import importlib
+
+_SOURCES: dict[str, tuple[str, ...]] = {
+    "_geometry": ("COS_FLOOR",),
+    "_model": ("BRDFModel", "Parameter", "Params"),
+    "errors": (
+        "BRDFError",
+        "DataFormatError",
+        "FitError",
+        "InvalidParameterError",
+        "LLVMUnavailableError",
+        "OutputError",
+        "UnknownNameError",
+    ),
+    "inputs": (
+        "InputWarning",
+        "check_input_file",
+        "check_name",
+        "name_from_filename",
+        "open_input",
+        "parse_json_text",
+        "read_json_file",
+        "read_npz",
+    ),
+    "merl": (
+        "BIN_POSITIONS",
+        "MERLTable",
+        "MERL_SHAPE",
+        "cell_weights",
+        "grid_directions",
+        "lookup",
+        "merl_indices",
+        "read_merl",
+        "write_merl",
+    ),
+    "microfacet": ("ggx_d", "smith_visibility"),
+    "outputs": ("check_output_dir", "check_output_file", "prepare_output_dir", "replace_together"),
+    "registry": ("DEFAULT_MODELS", "MODELS", "get_model", "parse_model_list"),
+    "samples": ("Samples", "read_samples", "write_samples"),
+}
+_MODULE_OF = {name: module for module, names in _SOURCES.items() for name in names}
+
+
+def __getattr__(name: str):
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module 'brdf' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_MODULE_OF})
+
 
 __all__ = [
     "COS_FLOOR",

@@ -1,7 +1,9 @@
-"""`jnp`, imported on first use: the model modules name JAX at import time without loading it.
+"""`jnp` and `np`, imported on first use: the model modules name JAX and numpy at import time
+without loading them.
 
-Commands that only list models (`brdf-fit models`) therefore answer without importing JAX;
-the first attribute access (a model's `eval` being traced) imports `jax.numpy`.
+Commands that only list models (`brdf-fit models`) therefore answer without importing
+either; the first attribute access (a model's `eval` being traced, its parameters being
+validated) imports `jax.numpy` or `numpy`.
 """
 
 from __future__ import annotations
@@ -20,3 +22,4 @@ class _LazyModule:
 
 
 jnp = _LazyModule("jax.numpy")
+np = _LazyModule("numpy")

@@ -6,9 +6,7 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
-import numpy as np
-
-from ._lazy import jnp
+from ._lazy import jnp, np
 from .errors import InvalidParameterError
 
 Params = Mapping[str, "jnp.ndarray"]

@@ -10,6 +10,17 @@ import math
 
 from .errors import InvalidParameterError
 
+BIN_POSITIONS = ("centre", "edge")
+"""Where a MERL cell's direction pair sits in its bin (`brdf.merl_grid`)."""
+
+
+def check_bin_position(bin_position: object) -> None:
+    if bin_position not in BIN_POSITIONS:
+        raise InvalidParameterError(
+            f"bin position: {bin_position!r}, expected one of {', '.join(BIN_POSITIONS)}"
+        )
+
+
 MAX_SEED = 2**32 - 1
 MAX_STRIDE = 45
 """A MERL grid stride above 45 leaves fewer than two theta_h bins."""

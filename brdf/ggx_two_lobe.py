@@ -11,10 +11,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from ._geometry import mask_horizon
-from ._lazy import jnp
+from ._lazy import jnp, np
 from ._model import BRDFModel, Parameter, Params
 from .ggx import F0, ROUGHNESS
 from .lambert import diffuse_term

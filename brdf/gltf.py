@@ -16,10 +16,8 @@ measurement resolves.
 
 from __future__ import annotations
 
-import numpy as np
-
 from ._geometry import mask_horizon
-from ._lazy import jnp
+from ._lazy import jnp, np
 from ._model import BRDFModel, Parameter, Params
 from .microfacet import HalfGeometry, ggx_lobe, half_geometry, schlick_weight
 

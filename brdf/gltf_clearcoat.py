@@ -24,10 +24,8 @@ integral of f cos theta_i over wi, is a convex mix of the two layers' albedos.
 
 from __future__ import annotations
 
-import numpy as np
-
 from ._geometry import mask_horizon
-from ._lazy import jnp
+from ._lazy import jnp, np
 from ._model import BRDFModel, Parameter, Params
 from .gltf import (
     BASE_COLOR,

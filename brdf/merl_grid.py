@@ -22,23 +22,15 @@ import math
 
 import numpy as np
 
-from .errors import InvalidParameterError
+from .checks import BIN_POSITIONS, check_bin_position  # noqa: F401  (re-exported)
 
 MERL_SHAPE = (90, 90, 180)
 """Cells along theta_half, theta_diff, phi_diff."""
-BIN_POSITIONS = ("centre", "edge")
 N_CELLS = MERL_SHAPE[0] * MERL_SHAPE[1] * MERL_SHAPE[2]
 EDGE_OFFSET = 1e-4
 """Inward nudge of "edge" directions, as a fraction of a bin (index units)."""
 PHI_FOLD = 2.0
 """phi_diff covers [0, pi): each cell also stands for phi_diff + pi (reciprocity)."""
-
-
-def check_bin_position(bin_position: object) -> None:
-    if bin_position not in BIN_POSITIONS:
-        raise InvalidParameterError(
-            f"bin position: {bin_position!r}, expected one of {', '.join(BIN_POSITIONS)}"
-        )
 
 
 def _index_coordinates(bin_position: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

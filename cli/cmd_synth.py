@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from brdf.checks import BIN_POSITIONS
 from brdf.errors import InvalidParameterError, OutputError
-from brdf.merl import BIN_POSITIONS
 
 from . import options
 

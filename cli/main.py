@@ -49,15 +49,28 @@ class OneLineParser(argparse.ArgumentParser):
         raise UsageError(self.prog, message)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from importlib.metadata import version
+class VersionAction(argparse.Action):
+    """--version: the installed package's version, looked up only when asked for (importing
+    importlib.metadata costs every other command about 40 ms)."""
 
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                 help="show the version and exit"):  # fmt: skip
+        super().__init__(option_strings, dest, nargs=0, default=default, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from importlib.metadata import version
+
+        print(f"{parser.prog} {version('brdf-fit')}")
+        parser.exit()
+
+
+def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(
         prog="brdf-fit",
         description="Fit analytic BRDFs (Lambert, Phong, Blinn-Phong, Torrance-Sparrow) to "
         "measured-style reflectance and render the fits with Mitsuba 3.",
     )
-    parser.add_argument("--version", action="version", version=f"%(prog)s {version('brdf-fit')}")
+    parser.add_argument("--version", action=VersionAction)
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(f"cli.cmd_{name.replace('-', '_')}").register(subparsers)

@@ -10,9 +10,8 @@ import argparse
 import functools
 import sys
 
-from brdf.checks import check_finite, check_integer, check_seed, check_stride
+from brdf.checks import BIN_POSITIONS, check_finite, check_integer, check_seed, check_stride
 from brdf.errors import BRDFError
-from brdf.merl import BIN_POSITIONS
 
 METRIC_NAMES = ("ngan", "log", "cbrt")
 SOLVER_NAMES = ("auto", "levenberg-marquardt", "gauss-newton", "dogleg", "bfgs")

@@ -8,6 +8,8 @@ one small module (`brdf-fit materials`: `scenes.catalog`) does not import the ot
 from __future__ import annotations
 
 import importlib
+import sys
+import types
 
 _SOURCES: dict[str, tuple[str, ...]] = {
     "_mitsuba": ("VARIANT", "load_mitsuba"),
@@ -44,11 +46,21 @@ _SOURCES: dict[str, tuple[str, ...]] = {
     "usage": ("SceneUsage", "compute_usage", "load_usage", "read_usage", "write_usage"),
 }
 _MODULE_OF = {name: module for module, names in _SOURCES.items() for name in names}
+_NAMED_LIKE_A_MODULE = frozenset(n for n in _MODULE_OF if n in _SOURCES)  # compare, render
 
-# Named like their modules: imported now, so that the import of the module (which sets the
-# package's attribute to the module) cannot shadow them.
-from .compare import compare  # noqa: E402
-from .render import render  # noqa: E402
+
+class _Package(types.ModuleType):
+    """The import system sets each imported submodule as an attribute of its package; the
+    functions named like their modules (`compare`, `render`) keep those names instead (the
+    modules stay importable: `from scenes.render import ...`)."""
+
+    def __setattr__(self, name: str, value) -> None:
+        if name in _NAMED_LIKE_A_MODULE and isinstance(value, types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
 
 
 def __getattr__(name: str):

@@ -19,12 +19,14 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from brdf.errors import InvalidParameterError, UnknownNameError
 
 from ._mitsuba import load_mitsuba
+
+if TYPE_CHECKING:  # numpy is imported where it is used: `brdf-fit scenes` needs none
+    import numpy as np
 
 CAMERA_DISTANCE = 4.2
 FIELD_OF_VIEW = 30.0  # degrees
@@ -80,6 +82,8 @@ class SpotLight:
     @property
     def axis(self) -> tuple[float, float, float]:
         """Unit direction the spot points along (origin -> target)."""
+        import numpy as np
+
         d = np.asarray(self.target, dtype=np.float64) - np.asarray(self.origin, dtype=np.float64)
         return tuple(float(x) for x in d / np.linalg.norm(d))
 
@@ -195,6 +199,8 @@ def build_grazing(bsdf: Mapping, resolution: tuple[int, int], spp: int) -> dict:
 
 def uv_sphere(latitude_bands: int, longitude_segments: int) -> tuple[np.ndarray, np.ndarray]:
     """Unit UV sphere: vertices (V, 3) float32 and counter-clockwise (outward) faces (F, 3)."""
+    import numpy as np
+
     theta = np.linspace(0.0, np.pi, latitude_bands + 1)
     phi = np.linspace(0.0, 2.0 * np.pi, longitude_segments, endpoint=False)
     t, p = np.meshgrid(theta, phi, indexing="ij")

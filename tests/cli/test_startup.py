@@ -1,5 +1,6 @@
-"""Commands that do no numerics answer at once: they import neither JAX, Mitsuba nor
-matplotlib (timings live in `brdf-fit bench`; this checks the cause)."""
+"""Commands that do no numerics answer at once: they import neither numpy, JAX, Mitsuba nor
+matplotlib, and a bad argument is refused before JAX, Mitsuba or matplotlib load (timings
+live in `brdf-fit bench`; this checks the cause)."""
 
 from __future__ import annotations
 
@@ -23,8 +24,8 @@ print(code, ",".join(heavy) or "-")
 """
 
 
-def imported_by(argv: list[str]) -> tuple[int, str]:
-    probe = PROBE.format(argv=argv, heavy=HEAVY)
+def imported_by(argv: list[str], heavy=HEAVY) -> tuple[int, str]:
+    probe = PROBE.format(argv=argv, heavy=heavy)
     result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                             timeout=120)  # fmt: skip
     assert result.returncode == 0, result.stderr
@@ -37,7 +38,7 @@ def imported_by(argv: list[str]) -> tuple[int, str]:
     [["--help"], ["models"], ["materials"], ["scenes"]] + [[c, "--help"] for c in COMMANDS],
 )
 def test_command_without_numerics_imports_nothing_heavy(argv):
-    code, heavy = imported_by(argv)
+    code, heavy = imported_by(argv, ("numpy", *HEAVY))
     assert code == 0
     assert heavy == "-"
 
