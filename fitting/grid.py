@@ -32,12 +32,18 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def _padded_empty(shape: tuple, n: int, dtype, fill=None) -> np.ndarray:
+    """An aligned array (read by JAX in place) of `shape`, its last axis filled from `n` on
+    with `fill` (default 0/False)."""
+    out = aligned_empty(shape, dtype)
+    out[..., n:] = (False if out.dtype == bool else 0.0) if fill is None else fill
+    return out
+
+
 def padded(a: np.ndarray, length: int, fill=None) -> np.ndarray:
     """`a` (..., n) padded along its last axis to `length` with `fill` (default 0/False)."""
-    out = aligned_empty((*a.shape[:-1], length), a.dtype)  # read by JAX in place
-    n = a.shape[-1]
-    out[..., :n] = a
-    out[..., n:] = (False if a.dtype == bool else 0.0) if fill is None else fill
+    out = _padded_empty((*a.shape[:-1], length), a.shape[-1], a.dtype, fill)
+    out[..., : a.shape[-1]] = a
     return out
 
 
@@ -98,11 +104,8 @@ class GridGeometry:
                 rows = slice(start, min(start + FEATURE_CHUNK, n))
                 for k, v in form.features(*self.directions(rows)).items():
                     if k not in out:
-                        out[k] = aligned_empty((*v.shape[:-1], self.n_padded), v.dtype)
-                        fill = FEATURE_FILLS.get(k)
-                        out[k][..., n:] = (
-                            (False if v.dtype == bool else 0.0) if fill is None else fill
-                        )
+                        shape = (*v.shape[:-1], self.n_padded)
+                        out[k] = _padded_empty(shape, n, v.dtype, FEATURE_FILLS.get(k))
                     out[k][..., rows] = v
             return {k: _frozen(v) for k, v in out.items()}
 
