@@ -9,7 +9,7 @@ their modules on first use (PEP 562), so that commands that do no numerics answe
 
 from __future__ import annotations
 
-import importlib
+from ._lazy import package_names
 
 _SOURCES: dict[str, tuple[str, ...]] = {
     "_geometry": ("COS_FLOOR",),
@@ -49,21 +49,9 @@ _SOURCES: dict[str, tuple[str, ...]] = {
     "registry": ("DEFAULT_MODELS", "MODELS", "get_model", "parse_model_list"),
     "samples": ("Samples", "read_samples", "write_samples"),
 }
-_MODULE_OF = {name: module for module, names in _SOURCES.items() for name in names}
 
 
-def __getattr__(name: str):
-    module = _MODULE_OF.get(name)
-    if module is None:
-        raise AttributeError(f"module 'brdf' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{module}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_MODULE_OF})
-
+__getattr__, __dir__ = package_names(__name__, _SOURCES)
 
 __all__ = [
     "COS_FLOOR",

@@ -7,9 +7,10 @@ one small module (`brdf-fit materials`: `scenes.catalog`) does not import the ot
 
 from __future__ import annotations
 
-import importlib
 import sys
 import types
+
+from brdf._lazy import package_names
 
 _SOURCES: dict[str, tuple[str, ...]] = {
     "_mitsuba": ("VARIANT", "load_mitsuba"),
@@ -45,8 +46,7 @@ _SOURCES: dict[str, tuple[str, ...]] = {
     "substitution": ("Substitution", "measure_substitution"),
     "usage": ("SceneUsage", "compute_usage", "load_usage", "read_usage", "write_usage"),
 }
-_MODULE_OF = {name: module for module, names in _SOURCES.items() for name in names}
-_NAMED_LIKE_A_MODULE = frozenset(n for n in _MODULE_OF if n in _SOURCES)  # compare, render
+_NAMED_LIKE_A_MODULE = frozenset(n for names in _SOURCES.values() for n in names if n in _SOURCES)
 
 
 class _Package(types.ModuleType):
@@ -63,18 +63,7 @@ class _Package(types.ModuleType):
 sys.modules[__name__].__class__ = _Package
 
 
-def __getattr__(name: str):
-    module = _MODULE_OF.get(name)
-    if module is None:
-        raise AttributeError(f"module 'scenes' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{module}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_MODULE_OF})
-
+__getattr__, __dir__ = package_names(__name__, _SOURCES)
 
 __all__ = [
     "CATALOG",
