@@ -9,7 +9,7 @@ their modules on first use (PEP 562), so that commands that do no numerics answe
 
 from __future__ import annotations
 
-from ._lazy import package_names
+from .lazy_names import package_names
 
 _SOURCES: dict[str, tuple[str, ...]] = {
     "_geometry": ("COS_FLOOR",),

@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 import types
 
-from brdf._lazy import package_names
+from brdf.lazy_names import package_names
 
 _SOURCES: dict[str, tuple[str, ...]] = {
     "_mitsuba": ("VARIANT", "load_mitsuba"),
