@@ -41,7 +41,7 @@ from .problem import Problem
 from .result import FitResult, SolveOutcome, fit_status, public_value
 from .separable import SEPARABLE_FORMS
 from .solve import run_compiled, solve_outcome
-from .starts import INIT_SAMPLES, initial_params, random_start, two_lobe_starts
+from .starts import init_step, initial_params, random_start, two_lobe_starts
 from .transforms import model_transforms
 
 AGREEMENT_RTOL = 1e-4
@@ -97,7 +97,7 @@ def _stages(model: BRDFModel, options: FitOptions) -> list[Problem]:
 
 
 def _starts(model: BRDFModel, rows: FitRows, first: Problem, options: FitOptions) -> list:
-    step = -(-len(rows) // INIT_SAMPLES)  # the subsample initial_params takes
+    step = init_step(len(rows))  # initial_params' own subsample, gathered here
     sub = rows.every(step) if step > 1 else rows
     base = initial_params(model, *sub.directions(), sub.values, sub.weight)
     if not first.search_names:  # closed form (Lambert under projection): one start suffices

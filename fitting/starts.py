@@ -35,6 +35,11 @@ INIT_SAMPLES = 65536
 """At most about this many samples (a regular subsample) enter the start."""
 
 
+def init_step(n: int) -> int:
+    """The step of the regular subsample of `n` samples that enters the start."""
+    return max(1, -(-n // INIT_SAMPLES))
+
+
 def _weighted_median(x: np.ndarray, w: np.ndarray) -> float:
     order = np.argsort(x)
     cw = np.cumsum(w[order])
@@ -48,8 +53,9 @@ def initial_params(
 ) -> dict[str, np.ndarray]:
     """Starting physical parameters (float64 numpy) for `model` on the fitted samples."""
     names = set(model.parameter_names)
-    if len(values) > INIT_SAMPLES:
-        every = slice(None, None, -(-len(values) // INIT_SAMPLES))
+    step = init_step(len(values))
+    if step > 1:
+        every = slice(None, None, step)
         wi, wo, values, weights = wi[every], wo[every], values[every], weights[every]
     h = wi + wo
     h /= np.linalg.norm(h, axis=-1, keepdims=True)
