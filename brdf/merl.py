@@ -62,11 +62,22 @@ MISSING_STORED = -1.0
 _HEADER = np.array(MERL_SHAPE, dtype="<i4")
 
 
+def _unwritable(a: object) -> bool:
+    """`a` is a numpy array that neither it nor any array it views can write."""
+    while isinstance(a, np.ndarray):
+        if a.flags.writeable:
+            return False
+        a = a.base
+    return a is None or isinstance(a, bytes)
+
+
 @dataclass(frozen=True, eq=False)
 class MERLTable:
     """A MERL table: f_r (1/sr) on the half/difference grid.
 
     values: (90, 90, 180, 3) float64 RGB f_r, NaN where missing (negative on disk); read-only.
+    A float64 array that nothing can write through (read-only, as is every array it views) is
+    kept as it is; any other is copied.
     metadata: provenance (material, source, bin_position, noise, seed, ...).
     """
 
@@ -74,7 +85,9 @@ class MERLTable:
     metadata: Mapping[str, object] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        values = np.array(self.values, dtype=np.float64)
+        values = self.values
+        if not _unwritable(values) or values.dtype != np.float64:
+            values = np.array(values, dtype=np.float64)
         if values.shape != (*MERL_SHAPE, 3):
             raise InvalidParameterError(
                 f"MERLTable.values: shape {values.shape}, expected {(*MERL_SHAPE, 3)}"

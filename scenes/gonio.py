@@ -341,6 +341,7 @@ def measure_merl(
         name, spec, bin_position=bin_position, noise=noise, missing_fraction=missing_fraction,
         clamp=clamp, seed=seed,
     )  # fmt: skip
+    values.setflags(write=False)  # the table keeps it, not a copy
     return MERLTable(values.reshape(*MERL_SHAPE, 3), metadata)
 
 

@@ -297,3 +297,15 @@ def test_grid_position_of_recognises_only_the_shared_grid():
     coarse = table.to_samples(stride=2)
     assert grid_position_of(coarse.wi, coarse.wo) is None
     assert not is_shared_cell_weights(coarse.weights)
+
+
+def test_merl_table_keeps_an_unwritable_array_and_copies_any_other():
+    values = np.full((*MERL_SHAPE, 3), 0.5)
+    values.setflags(write=False)
+    assert MERLTable(values).values is values  # nothing can write it: no copy
+    writable = np.full((*MERL_SHAPE, 3), 0.5)
+    view = writable.view()
+    view.setflags(write=False)  # read-only, but `writable` still writes its data
+    for given in (writable, view, values.astype(np.float32)):
+        table = MERLTable(given)
+        assert not np.shares_memory(table.values, given) and not table.values.flags.writeable
