@@ -3,7 +3,8 @@
 Every full-resolution MERL table has the same direction pairs and cell weights (the cached,
 read-only arrays of `brdf.merl_grid`, which `MERLTable.to_samples` hands out at stride 1),
 and so the same fitted rows, the same geometric features of each model's lobe, the same
-groups of rows that share those features, and the same weighted bases. `GridGeometry`
+groups of rows that share those features, and the same bases those groups merge into
+(`fitting.merge.MergeBasis`). `GridGeometry`
 holds them, read-only, for one (bin position, grazing cut-off); a fit of such a table only
 gathers its values (`fitting.prepare.fit_rows` recognises the grid by identity, never by
 metadata, and falls back to the general path when a fitted cell is missing). The arrays are
@@ -19,7 +20,7 @@ import numpy as np
 
 from brdf.merl_grid import grid_directions, shared_cell_weights
 
-from .merge import Groups, group_rows
+from .merge import MergeBasis, group_rows, merge_basis
 from .prepare import FEATURE_FILLS, aligned_empty, fitted_rows_mask, padded_length
 from .separable import SeparableForm
 
@@ -51,7 +52,8 @@ def padded(a: np.ndarray, length: int, fill=None) -> np.ndarray:
 class GridGeometry:
     """The fitted rows of the full MERL grid at one bin position and cut-off (see the
     module docstring): `index` of the fitted cells, their cos(theta_i) and weights, the
-    padded length, and per separable form its padded features and groups (on first use).
+    padded length, and per separable form (on first use) the basis its rows merge in, or,
+    where they do not merge, their padded features.
     Their directions are gathered from the grid's when asked for (`directions`), not held."""
 
     bin_position: str
@@ -94,32 +96,53 @@ class GridGeometry:
 
         return self._cached("b1", compute)
 
+    def fitted_values(self, values: np.ndarray) -> np.ndarray:
+        """The fitted cells' values of a table's `values` (N_CELLS, 3), channel-major
+        (3, n_padded), zero on the padding rows (aligned: the solver reads them in place)."""
+        n = len(self)
+        out = aligned_empty((3, self.n_padded))
+        out[:, n:] = 0.0
+        for c in range(3):
+            np.take(values[:, c], self.index, out=out[c, :n], mode="clip")  # unbuffered
+        return out
+
+    def _computed_features(self, form: SeparableForm) -> dict:
+        out = {}
+        n = len(self)
+        for start in range(0, n, FEATURE_CHUNK):  # chunks bound the temporaries' memory
+            rows = slice(start, min(start + FEATURE_CHUNK, n))
+            for k, v in form.features(*self.directions(rows)).items():
+                if k not in out:
+                    shape = (*v.shape[:-1], self.n_padded)
+                    out[k] = _padded_empty(shape, n, v.dtype, FEATURE_FILLS.get(k))
+                out[k][..., rows] = v
+        return {k: _frozen(v) for k, v in out.items()}
+
     def padded_features(self, form: SeparableForm) -> dict:
         """`form.features` of the rows, padded (`FEATURE_FILLS`), read-only."""
-
-        def compute():
-            out = {}
-            n = len(self)
-            for start in range(0, n, FEATURE_CHUNK):  # chunks bound the temporaries' memory
-                rows = slice(start, min(start + FEATURE_CHUNK, n))
-                for k, v in form.features(*self.directions(rows)).items():
-                    if k not in out:
-                        shape = (*v.shape[:-1], self.n_padded)
-                        out[k] = _padded_empty(shape, n, v.dtype, FEATURE_FILLS.get(k))
-                    out[k][..., rows] = v
-            return {k: _frozen(v) for k, v in out.items()}
-
-        return self._cached(("features", form.model_name), compute)
+        key = ("features", form.model_name)
+        return self._cached(key, lambda: self._computed_features(form))
 
     def features(self, form: SeparableForm) -> dict:
         """`form.features` of the rows (views of `padded_features`)."""
         n = len(self)
         return {k: v[..., :n] for k, v in self.padded_features(form).items()}
 
-    def groups(self, form: SeparableForm) -> Groups | None:
-        """`fitting.merge.group_rows` of the rows' features (None: they do not merge)."""
-        key = ("groups", form.model_name)
-        return self._cached(key, lambda: group_rows(form, self.features(form)))
+    def merge_basis(self, form: SeparableForm) -> MergeBasis | None:
+        """`fitting.merge.merge_basis` of the rows grouped by `group_rows` (None: they do not
+        merge). The rows' own features are not kept when they merge (only the basis is)."""
+
+        def compute():
+            key = ("features", form.model_name)
+            padded = self._cache.get(key) or self._computed_features(form)
+            features = {k: v[..., : len(self)] for k, v in padded.items()}
+            groups = group_rows(form, features)
+            if groups is None:  # the solver reads the features row by row: keep them
+                self._cache[key] = padded
+                return None
+            return merge_basis(form, features, self.a_padded()[: len(self)], groups)
+
+        return self._cached(("merge", form.model_name), compute)
 
 
 @functools.lru_cache(maxsize=4)

@@ -33,10 +33,11 @@ def _hash_groups(bits: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
 
 @dataclass(frozen=True, eq=False)
 class Groups:
-    """Rows in groups: the group of each row, one row of each group, and, where equal keys
-    came in runs of consecutive rows, the runs (first row of each run, its group)."""
+    """Rows in groups: the group of each row, one row of each group, or, where equal keys
+    came in runs of consecutive rows, the runs (first row of each run, its group) instead
+    of the group of each row."""
 
-    group: np.ndarray
+    group: np.ndarray | None
     first: np.ndarray
     run_starts: np.ndarray | None = None
     run_group: np.ndarray | None = None
@@ -72,8 +73,7 @@ def _group_ids(keys: np.ndarray, limit: int) -> Groups | None:
             if grouped is None:
                 return None
             run_group, run_first = grouped
-            group = np.repeat(run_group, np.diff(np.r_[starts, n]))
-            return Groups(group, starts[run_first], starts, run_group)
+            return Groups(None, starts[run_first], starts, run_group)
     grouped = _hashed_group_ids(bits, limit)
     return None if grouped is None else Groups(*grouped)
 
@@ -112,28 +112,37 @@ def group_rows(form: SeparableForm, features: Mapping) -> Groups | None:
     return _group_ids(keys, limit=len(keys) // 8)
 
 
-def _group_totals(groups: Groups, u: np.ndarray, ya: np.ndarray) -> np.ndarray:
-    """(3, m) sums over each group of u * ya_c, one channel at a time (no (3, N) temporary)."""
-    return np.stack([groups.totals(u * channel)[0] for channel in ya])
+def _group_totals(groups: Groups, u: np.ndarray, a: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """(3, m) sums over each group of u * ya_c, ya_c = a * y_c, from the values y (N, 3), one
+    channel at a time (no (3, N) temporary)."""
+    return np.stack([groups.totals(u * (a * values[:, c]))[0] for c in range(3)])
 
 
-def merge_rows(
-    form: SeparableForm, features: Mapping, a, ya, energy: float, groups: Groups
-) -> dict:
-    """Merge the rows of each of `groups` (`group_rows`), exactly.
+@dataclass(frozen=True, eq=False)
+class MergeBasis:
+    """What merging rows into `groups` takes from the rows' geometry alone (not their values):
+    u2 per row (None: u2 = u1 = a), per group the eigenvectors `vec` (m, 2, 2) of the Gram
+    matrix of (u1, u2), which of its two eigenvalues are kept (`keep`, (m, 2)) and their
+    square roots (`root`), and the merged rows' b1, s2 and features (see `merge_rows`)."""
 
-    Within a group the residual is t - kd/pi u1 - ks core u2 with u1 = a, u2 = a * scale
-    (t = a y per channel). Projecting onto an orthonormal basis of span(u1, u2), from the
-    2 x 2 Gram matrix G = V diag(lam) V^T (rows R = sqrt(lam) V^T, targets
-    z = lam^-1/2 V^T U^T t), keeps the loss up to a constant and its gradient and
-    Gauss-Newton matrix exactly.
-    """
-    first = groups.first
+    groups: Groups
+    a: np.ndarray
+    u2: np.ndarray | None
+    vec: np.ndarray
+    keep: np.ndarray
+    root: np.ndarray
+    b1: np.ndarray
+    s2: np.ndarray
+    features: dict
+
+
+def merge_basis(form: SeparableForm, features: Mapping, a, groups: Groups) -> MergeBasis:
+    """The `MergeBasis` of rows with lobe `features` and weighted vector `a` (N,)."""
     m = len(groups)
     gram = np.empty((m, 2, 2))
+    u2 = None
     if form.log_scale is None:  # u2 = u1: every sum over u2 repeats one over u1
         gram[:] = groups.totals(a * a)[0][:, None, None]
-        h = _group_totals(groups, a, ya)[:, :, None].repeat(2, axis=2)  # (3, m, 2)
     else:
         log_scale = features[form.log_scale]
         finite = np.isfinite(log_scale)
@@ -141,23 +150,55 @@ def merge_rows(
         gram[:, 0, 0] = groups.totals(a * a)[0]
         gram[:, 0, 1] = gram[:, 1, 0] = groups.totals(a * u2)[0]
         gram[:, 1, 1] = groups.totals(u2 * u2)[0]
-        h = np.stack([_group_totals(groups, a, ya), _group_totals(groups, u2, ya)], axis=-1)
     lam, vec = np.linalg.eigh(gram)  # vec[:, :, i] is the eigenvector of lam[:, i]
     keep = lam > 1e-13 * np.maximum(lam.max(axis=1, keepdims=True), 1e-300)
     root = np.sqrt(np.where(keep, lam, 0.0))
     r_rows = root[:, :, None] * np.swapaxes(vec, 1, 2)  # row i = sqrt(lam_i) v_i^T
-    proj = np.einsum("mji,cmj->cmi", vec, h)  # V^T h
-    z = np.where(keep, proj / np.where(keep, root, 1.0), 0.0)  # (3, m, 2)
     rows = keep.reshape(-1)
-    merged = {k: np.asarray(features[k])[first] for k in form.group_features}
+    merged = {k: np.asarray(features[k])[groups.first] for k in form.group_features}
     if "positive" in merged:
         merged["log_x"] = np.where(merged["positive"], merged["log_x"], 0.0)
+    return MergeBasis(
+        groups=groups, a=a, u2=u2, vec=vec, keep=keep, root=root,
+        b1=r_rows[:, :, 0].reshape(-1)[rows] / np.pi,
+        s2=r_rows[:, :, 1].reshape(-1)[rows],
+        features={k: np.repeat(v, 2)[rows] for k, v in merged.items()},
+    )  # fmt: skip
+
+
+def merge_values(basis: MergeBasis, values: np.ndarray, energy: float) -> dict:
+    """The merged rows of the rows' values y (N, 3) in `basis` (`merge_rows`); `energy`: the
+    rows' sum of (a y)^2."""
+    a = basis.a
+    h = _group_totals(basis.groups, a, a, values)[:, :, None]  # (3, m, 1)
+    if basis.u2 is None:
+        h = h.repeat(2, axis=2)
+    else:
+        u2_totals = _group_totals(basis.groups, basis.u2, a, values)
+        h = np.concatenate([h, u2_totals[:, :, None]], axis=2)
+    proj = np.einsum("mji,cmj->cmi", basis.vec, h)  # V^T h
+    keep = basis.keep
+    z = np.where(keep, proj / np.where(keep, basis.root, 1.0), 0.0)  # (3, m, 2)
     constant = max(energy - float(np.sum(z * z)), 0.0)
     return {
-        "b1": r_rows[:, :, 0].reshape(-1)[rows] / np.pi,
-        "s2": r_rows[:, :, 1].reshape(-1)[rows],
-        "ya": z.reshape(3, -1)[:, rows],
-        "features": {k: np.repeat(v, 2)[rows] for k, v in merged.items()},
+        "b1": basis.b1,
+        "s2": basis.s2,
+        "ya": z.reshape(3, -1)[:, keep.reshape(-1)],
+        "features": basis.features,
         "energy": np.asarray(energy),
         "constant": np.asarray(constant),
     }
+
+
+def merge_rows(
+    form: SeparableForm, features: Mapping, a, values, energy: float, groups: Groups
+) -> dict:
+    """Merge the rows of each of `groups` (`group_rows`), exactly.
+
+    Within a group the residual is t - kd/pi u1 - ks core u2 with u1 = a, u2 = a * scale
+    (t = a y per channel). Projecting onto an orthonormal basis of span(u1, u2), from the
+    2 x 2 Gram matrix G = V diag(lam) V^T (rows R = sqrt(lam) V^T, targets
+    z = lam^-1/2 V^T U^T t), keeps the loss up to a constant and its gradient and
+    Gauss-Newton matrix exactly. `values`: the rows' y (N, 3).
+    """
+    return merge_values(merge_basis(form, features, a, groups), values, energy)

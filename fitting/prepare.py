@@ -20,7 +20,7 @@ import numpy as np
 from brdf.errors import FitError, InvalidParameterError
 from brdf.merl_grid import grid_position_of, is_shared_cell_weights
 
-from .merge import group_rows, merge_rows
+from .merge import group_rows, merge_rows, merge_values
 from .metrics import DEFAULT_GRAZING_CUTOFF_DEG
 from .problem import Problem
 
@@ -110,7 +110,7 @@ def solver_arrays(problem: Problem, rows: FitRows, dtype, *, compress: bool = Tr
         energy = float(np.sum(ya * ya))
         groups = group_rows(form, features) if compress else None
         if groups is not None:
-            merged = merge_rows(form, features, a, ya, energy, groups)
+            merged = merge_rows(form, features, a, values, energy, groups)
             return cast_arrays(pad_rows(merged, len(merged["b1"]), {}), dtype)
         arrays = {"b1": a / np.pi, "s2": a, "ya": ya, "features": features,
                   "energy": np.asarray(energy)}  # fmt: skip
@@ -135,22 +135,19 @@ def solver_arrays(problem: Problem, rows: FitRows, dtype, *, compress: bool = Tr
 
 def _grid_projection_arrays(problem: Problem, rows: FitRows, grid, dtype, compress: bool):
     """`solver_arrays` under variable projection for rows of the full MERL grid: a, b1 and
-    the features (padded, read-only) and the groups come from `grid`; only ya = a * y is
-    computed, straight into its padded array."""
+    the features (padded, read-only) or the merge basis come from `grid`; only ya = a * y
+    (from the channel-major padded values) and what depends on it are computed."""
     form = problem.form
-    n = len(rows)
-    a_pad = grid.a_padded()
-    ya_pad = aligned_empty((3, grid.n_padded))
-    ya_pad[:, n:] = 0.0
-    ya = ya_pad[:, :n]
-    np.multiply(a_pad[:n], rows.values.T, out=ya)
     energy = rows.energy  # sum(ya * ya), computed once for the rows (shared by the models)
-    groups = grid.groups(form) if compress else None
-    if groups is not None:
-        merged = merge_rows(form, grid.features(form), a_pad[:n], ya, energy, groups)
+    basis = grid.merge_basis(form) if compress else None
+    if basis is not None:
+        merged = merge_values(basis, rows.values, energy)
         return cast_arrays(pad_rows(merged, len(merged["b1"]), {}), dtype)
     features = grid.padded_features(form) if form.lobe is not None else {}
-    arrays = {"b1": grid.b1_padded(), "s2": a_pad, "ya": ya_pad, "features": features,
+    a_pad = grid.a_padded()
+    ya = aligned_empty(rows.padded_values.shape)
+    np.multiply(a_pad, rows.padded_values, out=ya)
+    arrays = {"b1": grid.b1_padded(), "s2": a_pad, "ya": ya, "features": features,
               "energy": np.asarray(energy)}  # fmt: skip
     return cast_arrays(arrays, dtype)
 
@@ -200,7 +197,11 @@ class FitRows:
     weight: np.ndarray
     grid: GridGeometry | None = None
     """Set when the rows are the full MERL grid's fitted cells (`fitting.grid`): `weight` is
-    then its shared read-only array, and `wi`, `wo` are None (`directions` gathers them)."""
+    then its shared read-only array, `wi`, `wo` are None (`directions` gathers them), and
+    `values` is a view of `padded_values`."""
+    padded_values: np.ndarray | None = None
+    """Grid rows: the values channel-major (3, n_padded), zero on the padding rows
+    (`GridGeometry.fitted_values`)."""
 
     def __len__(self) -> int:
         return len(self.values)
@@ -252,9 +253,10 @@ def fit_rows(samples, extra_weights, cutoff_deg: float, material: str) -> FitRow
         from .grid import grid_geometry
 
         grid = grid_geometry(position, float(cutoff_deg))
-        values = np.take(samples.values, grid.index, axis=0)
+        padded = grid.fitted_values(samples.values)
+        values = padded[:, : len(grid)].T
         if np.isfinite(values).all():  # every fitted cell measured: the grid's own rows
-            return FitRows(None, None, values, grid.weight, grid)
+            return FitRows(None, None, values, grid.weight, grid, padded)
     mask = fitted_mask(samples, extra_weights, cutoff_deg)
     if not mask.any():
         raise FitError(
