@@ -300,23 +300,23 @@ def fit_many(
     options = options or FitOptions()
     results: list[FitResult] = []
     for item in datasets:
-        results += _fit_one_dataset(*item, models, options, progress)
-        del item  # nothing of this data set is held while the next one is loaded
+        name, rows, metadata = _dataset_rows(*item, options)
+        del item  # the data set is not held while its rows are fitted, nor the next one loaded
+        for model in models:
+            result = _fit_rows(model, rows, options, name, metadata, time.perf_counter())
+            results.append(result)
+            if progress is not None:
+                progress(result)
+        del rows
         release_free_memory()
     return results
 
 
-def _fit_one_dataset(name, data, models, options: FitOptions, progress) -> list[FitResult]:
+def _dataset_rows(name, data, options: FitOptions) -> tuple[str, FitRows, dict]:
+    """(name, fitted rows, metadata) of one data set of `fit_many` (rows shared by the models)."""
     samples = as_samples(data)
-    metadata = dict(samples.metadata or {})
-    rows = fit_rows(samples, None, options.grazing_cutoff_deg, name)  # shared by the models
-    results = []
-    for model in models:
-        result = _fit_rows(model, rows, options, name, metadata, time.perf_counter())
-        results.append(result)
-        if progress is not None:
-            progress(result)
-    return results
+    rows = fit_rows(samples, None, options.grazing_cutoff_deg, name)
+    return name, rows, dict(samples.metadata or {})
 
 
 @functools.cache

@@ -328,3 +328,37 @@ def test_fit_catalog_materials_cross_model_finite(material):
         assert result.status in ("converged", "max_steps"), (model, result.message)
         assert np.isfinite([result.loss, result.rmse, result.relative_error]).all()
         MODELS[model].validate(result.params)
+
+
+def test_fit_many_holds_no_data_set_while_fitting_its_rows(full_grid_table):
+    import weakref
+
+    from brdf.merl import MERLTable
+    from fitting import fit_many
+
+    refs = []
+
+    def table(name):
+        made = MERLTable(full_grid_table.values.copy(), {"material": name})
+        refs.append(weakref.ref(made.values))
+        return made
+
+    def datasets():
+        for name in ("first", "second"):
+            yield name, table(name)
+
+    freed = []
+    results = fit_many(
+        datasets(), ["blinn-phong", "phong"], progress=lambda r: freed.append(refs[-1]() is None)
+    )
+    assert [r.material for r in results] == ["first", "first", "second", "second"]
+    assert freed == [True] * 4  # each table was freed before its rows were fitted
+
+
+def test_grid_keeps_the_merge_basis_not_the_features_of_rows_that_merge(full_grid_table):
+    from fitting.prepare import fit_rows
+
+    grid = fit_rows(full_grid_table.to_samples(), None, 80.0, "x").grid
+    for name, merges in (("blinn-phong", True), ("torrance-sparrow", True), ("phong", False)):
+        assert (grid.merge_basis(SEPARABLE_FORMS[name]) is not None) == merges
+        assert (("features", name) in grid._cache) == (not merges)
