@@ -64,11 +64,11 @@ def _loss_derivatives(problem: Problem, data: dict):
         shape = physical(transforms, dict(zip(names, u, strict=True)), data)
         return s2 * lobe_fn(shape, data["features"])
 
-    def sums(b, c):  # (b1.b, c.b, ya_c.b): S of b2 = b, c = b; its derivatives otherwise
-        # elementwise products and sums (no matrix product), so that XLA fuses them with
-        # the lobe's evaluation into few passes over the rows
+    def sums(b, c, factor=1.0):  # (b1.b, factor c.b, ya_c.b): S of b2 = b = c; with c = b2
+        # and factor 2 (exact: no array 2 b2), its derivatives. Elementwise products and
+        # sums (no matrix product), so that XLA fuses them with the lobe's evaluation.
         return jnp.concatenate(
-            [jnp.stack([jnp.sum(b1 * b), jnp.sum(c * b)]), jnp.sum(ya * b, axis=-1)]
+            [jnp.stack([jnp.sum(b1 * b), factor * jnp.sum(c * b)]), jnp.sum(ya * b, axis=-1)]
         )
 
     def loss_of_sums(s):
@@ -81,13 +81,10 @@ def _loss_derivatives(problem: Problem, data: dict):
         jac = jax.jacfwd(lobe)(u)  # (N, p)
         hess = jax.jacfwd(jax.jacfwd(lobe))(u)  # (N, p, p)
         p = len(names)
-        s_u = jnp.stack([sums(jac[:, j], 2.0 * b2) for j in range(p)], axis=1)  # (5, p)
+        s_u = jnp.stack([sums(jac[:, j], b2, 2.0) for j in range(p)], axis=1)  # (5, p)
         products = jnp.sum(jac[:, :, None] * jac[:, None, :], axis=0)
         s_uu = jnp.stack(
-            [
-                jnp.stack([sums(hess[:, j, k], 2.0 * b2) for k in range(p)], axis=1)
-                for j in range(p)
-            ],
+            [jnp.stack([sums(hess[:, j, k], b2, 2.0) for k in range(p)], axis=1) for j in range(p)],
             axis=1,
         )  # (5, p, p)
         s_uu = s_uu.at[1].add(2.0 * products)

@@ -90,6 +90,19 @@ def projected_residual(coefficients: tuple, columns: tuple, data) -> jnp.ndarray
     return r
 
 
+def projected_square_sum(coefficients: tuple, columns: tuple, data) -> jnp.ndarray:
+    """The sum of the squared `projected_residual`, one channel at a time (XLA would hold
+    (3, N) broadcasts of the columns otherwise)."""
+    ya = data["ya"]
+    total = jnp.zeros((), ya.dtype)
+    for channel in range(3):
+        r = ya[channel]
+        for c, b in zip(coefficients, columns, strict=True):
+            r = r - c[channel] * b
+        total = total + jnp.sum(r * r)
+    return total
+
+
 def model_values(problem: Problem, params: Mapping, data: Mapping) -> jnp.ndarray:
     """Fitted f_r, channel-major (3, N)."""
     form = problem.form
@@ -174,8 +187,7 @@ def losses(problem: Problem, params: dict, data: dict):
     if problem.projection:
         coefficients, columns = albedos(problem, params, data)
         params = {**params, **linear_params(problem, coefficients)}
-        r = projected_residual(coefficients, columns, data)
-        loss = jnp.sum(r * r) + data.get("constant", 0.0)
+        loss = projected_square_sum(coefficients, columns, data) + data.get("constant", 0.0)
         return params, loss, *projected_measures(loss, data)
     fitted = model_values(problem, params, data)
     r = metric_residual(problem.metric, data["values"], fitted, data["cos_i"], data["root_w"])
