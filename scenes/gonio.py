@@ -40,6 +40,7 @@ from .catalog import CATALOG, get_material
 
 STRATEGIES = ("uniform", "stratified")
 MEASURE_CHUNK = 1 << 18  # cells measured at once: 1.5M cells in six passes
+ROUND_CHUNK = 1 << 16  # measured cells given noise and rounded at once (bounds temporaries)
 
 
 MAX_BSDF_JSON_BYTES = 1024 * 1024
@@ -211,12 +212,15 @@ def _eval_loaded(loaded: object, wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
     if not above.any():
         return out
     a, b = wi32[above], wo32[above]
+    del wi32, wo32
     si = dr.zeros(mi.SurfaceInteraction3f)
     si.wi = mi.Vector3f(b[:, 0], b[:, 1], b[:, 2])
     si.sh_frame = mi.Frame3f(mi.Vector3f(0.0, 0.0, 1.0))
     si.n = mi.Normal3f(0.0, 0.0, 1.0)
     value = loaded.eval(mi.BSDFContext(), si, mi.Vector3f(a[:, 0], a[:, 1], a[:, 2]))
-    f = np.array(value, dtype=np.float64).T / a[:, 2:3].astype(np.float64)
+    f = np.array(value, dtype=np.float64).T
+    del value, si
+    f /= a[:, 2:3]
     bad = ~np.isfinite(f) | (f > MAX_REFLECTANCE)
     if bad.any():
         raise InvalidParameterError(
@@ -329,13 +333,16 @@ def measure_merl(
     values = np.empty(wi.shape)
     for start in range(0, len(wi), MEASURE_CHUNK):  # chunks bound the temporaries' memory
         cells = slice(start, start + MEASURE_CHUNK)
-        chunk = _noisy(_eval_loaded(loaded, wi[cells], wo[cells]), noise, noise_rng)
-        if clamp is not None:
-            chunk = np.minimum(chunk, clamp)
-        chunk = representable(chunk)
-        if ceiling is not None:  # rounding to storable values must not exceed the clamp
-            chunk = np.minimum(chunk, ceiling)
-        values[cells] = chunk
+        measured = _eval_loaded(loaded, wi[cells], wo[cells])
+        for first in range(0, len(measured), ROUND_CHUNK):  # rows in order: same noise
+            rows = slice(first, first + ROUND_CHUNK)
+            chunk = _noisy(measured[rows], noise, noise_rng)
+            if clamp is not None:
+                chunk = np.minimum(chunk, clamp)
+            chunk = representable(chunk)
+            if ceiling is not None:  # rounding to storable values must not exceed the clamp
+                chunk = np.minimum(chunk, ceiling)
+            values[start + first : start + first + len(chunk)] = chunk
     _drop_missing(values, missing_fraction, missing_rng)  # the valid cells of the whole grid
     metadata = _metadata(
         name, spec, bin_position=bin_position, noise=noise, missing_fraction=missing_fraction,
