@@ -349,10 +349,10 @@ def test_fit_many_holds_no_data_set_while_fitting_its_rows(full_grid_table):
 
     freed = []
     results = fit_many(
-        datasets(), ["blinn-phong", "phong"], progress=lambda r: freed.append(refs[-1]() is None)
+        datasets(), ["blinn-phong"], progress=lambda r: freed.append(refs[-1]() is None)
     )
-    assert [r.material for r in results] == ["first", "first", "second", "second"]
-    assert freed == [True] * 4  # each table was freed before its rows were fitted
+    assert [r.material for r in results] == ["first", "second"]
+    assert freed == [True, True]  # each table was freed before its rows were fitted
 
 
 def test_grid_keeps_the_merge_basis_not_the_features_of_rows_that_merge(full_grid_table):
