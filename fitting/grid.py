@@ -100,8 +100,7 @@ class GridGeometry:
         """The fitted cells' values of a table's `values` (N_CELLS, 3), channel-major
         (3, n_padded), zero on the padding rows (aligned: the solver reads them in place)."""
         n = len(self)
-        out = aligned_empty((3, self.n_padded))
-        out[:, n:] = 0.0
+        out = _padded_empty((3, self.n_padded), n, np.float64)
         for c in range(3):
             np.take(values[:, c], self.index, out=out[c, :n], mode="clip")  # unbuffered
         return out
