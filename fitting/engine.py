@@ -197,15 +197,16 @@ def _fit_rows(
     dtype = np.float64 if options.x64 else np.float32
     runner = _Runner(options.x64)
 
-    def arrays_for(subset: FitRows) -> list[dict]:
-        return [solver_arrays(p, subset, dtype, compress=options.compress) for p in stages]
+    def arrays_for(subset: FitRows, compress: bool) -> list[dict]:
+        return [solver_arrays(p, subset, dtype, compress=compress) for p in stages]
 
     t_arrays = time.perf_counter()
-    arrays = arrays_for(rows)
+    arrays = arrays_for(rows, options.compress)
     thinning = 1
     if solver_rows(arrays[0]) > SEARCH_ROWS:
         thinning = math.ceil(len(rows) / SEARCH_ROWS)
-    search_arrays = arrays if thinning == 1 else arrays_for(rows.every(thinning))
+    # Rows that do not merge (more rows than SEARCH_ROWS left) have no subsample that does.
+    search_arrays = arrays if thinning == 1 else arrays_for(rows.every(thinning), False)
     prepare_s = rows_s + time.perf_counter() - t_arrays
     floor = (1e-12 if options.x64 else 1e-6) * rows.energy
     runs = [
