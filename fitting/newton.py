@@ -21,6 +21,12 @@ already that small is taken unchecked: checking it would cost passes over the ro
 rounding level), the gradient vanishes, or no halving lowers the loss. The search is one
 loop that evaluates the derivatives at one point per pass, so they are traced (and
 compiled) once.
+
+Power lobes (Phong, Blinn-Phong: c(n) x^n) need no derivatives per row: one pass gives the
+moments of x^n (log x)^k, k <= 4, hence the sums as a Taylor series in the exponent: a
+model of the loss near the pass's exponent, on which the search takes its steps there
+without passing over the rows again (`fitting.lobe_sums.power_loss_derivatives`). A polish from the thinned
+search's answer then takes one or two passes over the full grid.
 """
 
 from __future__ import annotations
@@ -29,7 +35,8 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
-from .nnls import nnls, nnls2
+from .lobe_sums import power_loss_derivatives, two_column_loss
+from .nnls import nnls
 from .problem import Problem
 from .solve import (
     linear_params,
@@ -37,7 +44,9 @@ from .solve import (
     losses,
     physical,
     projected_measures,
+    projected_square_sum,
     residual_fn,
+    weighted_values,
 )
 
 MAX_STEP = 0.5
@@ -47,18 +56,32 @@ EXACT_SUM_RTOL = 1e-6
 
 
 def _loss_derivatives(problem: Problem, data: dict):
-    """(u (p,) -> (L, gradient (p,), Hessian (p, p), the sums S and their Jacobian and
-    Hessian) of the projected loss, from one pass over the rows; (those sums at u, delta) ->
-    (the closed-form coefficients, L) at u + delta, from no pass)."""
-    if problem.form.n_columns > 2:
-        return _column_loss_derivatives(problem, data)
+    """(derivatives, final) of the projected loss.
+
+    derivatives: (u (p,), the last expansion, whether to pass over the rows anyway) ->
+    (L, gradient (p,), Hessian (p, p), expansion, error), the error being how far the
+    Newton step from u may be off (0: from a pass over the rows at u; see
+    `fitting.lobe_sums.power_loss_derivatives`); final: (expansion at u_a, u_a, u) -> (the closed-form
+    coefficients, L) at u near u_a, from no pass (None: sum the residual)."""
+    if problem.form.power_scale is not None and problem.search_names == ("exponent",):
+        return power_loss_derivatives(problem, data)
+    pass_derivatives, final = (
+        _column_loss_derivatives if problem.form.n_columns > 2 else _pass_loss_derivatives
+    )(problem, data)
+
+    def derivatives(u, previous, fresh):  # every point from a pass: exact
+        return (*pass_derivatives(u), jnp.zeros((), u.dtype))
+
+    return derivatives, final
+
+
+def _pass_loss_derivatives(problem: Problem, data: dict):
+    """(derivatives, final) of a lobe with two linear columns, from one pass per point."""
     _, transforms = residual_fn(problem)
     names = problem.search_names
-    b1, ya, s2 = data["b1"], data["ya"], data["s2"]
+    b1, ya, s2 = data["b1"], weighted_values(data), data["s2"]
     lobe_fn = problem.form.core if "constant" in data else problem.form.lobe
-    g11 = jnp.sum(b1 * b1)
-    h1 = jnp.sum(b1 * ya, axis=-1)
-    constant = jnp.sum(ya * ya) + data.get("constant", 0.0)
+    loss_of_sums, coefficients = two_column_loss(data)
 
     def lobe(u):
         shape = physical(transforms, dict(zip(names, u, strict=True)), data)
@@ -70,11 +93,6 @@ def _loss_derivatives(problem: Problem, data: dict):
         return jnp.concatenate(
             [jnp.stack([jnp.sum(b1 * b), factor * jnp.sum(c * b)]), jnp.sum(ya * b, axis=-1)]
         )
-
-    def loss_of_sums(s):
-        kd, ks = nnls2(g11, s[0], s[1], h1, s[2:])
-        quadratic = kd * kd * g11 + 2.0 * kd * ks * s[0] + ks * ks * s[1]
-        return jnp.sum(quadratic - 2.0 * (kd * h1 + ks * s[2:])) + constant
 
     def derivatives(u):
         b2 = lobe(u)
@@ -94,14 +112,15 @@ def _loss_derivatives(problem: Problem, data: dict):
         hessian = s_u.T @ f_ss @ s_u + jnp.einsum("a,ajk->jk", f_s, s_uu)
         return value, f_s @ s_u, hessian, (s, s_u, s_uu)
 
-    def final(taylor, delta):
-        """The coefficients and loss at u + delta from the sums and their derivatives at u
-        (`derivatives(u)[3]`): delta is 0 or a last step below the tolerance, so the
-        second-order expansion is exact to rounding (its error is O(|delta|^3)), and no
+    def final(taylor, at, u):
+        """The coefficients and loss at u from the sums and their derivatives at `at`
+        (`derivatives(at)[3]`): u - at is 0 or a last step below the tolerance, so the
+        second-order expansion is exact to rounding (its error is O(|u - at|^3)), and no
         pass over the rows is needed."""
         s, s_u, s_uu = taylor
+        delta = u - at
         s = s + s_u @ delta + 0.5 * jnp.einsum("ajk,j,k->a", s_uu, delta, delta)
-        return nnls2(g11, s[0], s[1], h1, s[2:]), loss_of_sums(s)
+        return coefficients(s), loss_of_sums(s)
 
     return derivatives, final
 
@@ -112,7 +131,7 @@ def _column_loss_derivatives(problem: Problem, data: dict):
     Hessian in u come from forward-mode derivatives of one pass over the rows."""
     _, transforms = residual_fn(problem)
     names = problem.search_names
-    b1, ya = data["b1"], data["ya"]
+    b1, ya = data["b1"], weighted_values(data)
     constant = jnp.sum(ya * ya) + data.get("constant", 0.0)
 
     def sums(u):
@@ -140,6 +159,11 @@ def _column_loss_derivatives(problem: Problem, data: dict):
 
 def _direction(gradient, hessian):
     """The Newton direction of a positive definite shift of the Hessian, at most MAX_STEP."""
+    if len(gradient) == 1:  # the same in scalars (no LAPACK calls)
+        h, g = hessian[0, 0], gradient[0]
+        h = jnp.maximum(h, 1e-8 * jnp.abs(h))
+        step = jnp.where(h > 0, -g / jnp.where(h > 0, h, 1.0), -g)
+        return jnp.clip(step, -MAX_STEP, MAX_STEP)[None]
     eigenvalues = jnp.linalg.eigvalsh(hessian)
     scale = jnp.max(jnp.abs(eigenvalues))
     shift = jnp.maximum(0.0, 1e-8 * scale - jnp.min(eigenvalues))
@@ -153,47 +177,52 @@ def _direction(gradient, hessian):
 
 def _search(derivatives, u_start, atol, rtol, max_steps):
     """The safeguarded Newton search from `u_start`: (u, steps, converged, expansion), the
-    last (the derivatives' fourth output at the last point evaluated, u minus that point).
+    last (the derivatives' fourth output at the last point evaluated, and that point).
 
     One loop that evaluates the derivatives at one point per pass (the start, then each
     trial), so that they are traced once. An accepted trial (a lower loss) ends a step; a
     full step below the tolerance is taken unchecked and converges (at the minimum that
     check is at rounding level, and halving would follow); after HALVINGS rejected trials,
     or when the accepted step is below the tolerance or the gradient vanishes, it has
-    converged."""
+    converged. Only at a point whose error (the derivatives' fifth output) is below the
+    tolerance, though: elsewhere the small step is re-evaluated from a pass over the rows
+    ("fresh", accepted as it is)."""
     half_pi = jnp.asarray(jnp.pi / 2, u_start.dtype)
-    value0, gradient0, hessian0, taylor0 = jax.eval_shape(derivatives, u_start)
-    zeros = jax.tree_util.tree_map(
-        lambda s: jnp.zeros(s.shape, s.dtype), (gradient0, hessian0, taylor0)
-    )
+    shapes = jax.eval_shape(lambda u: derivatives(u, None, True)[:4], u_start)
+    value0 = shapes[0]
+    zeros = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), shapes[1:])
     carry = {
         "u": u_start, "value": jnp.asarray(jnp.inf, value0.dtype), "gradient": zeros[0],
         "hessian": zeros[1], "taylor": zeros[2], "at": u_start, "trial": u_start,
         "halve": jnp.zeros_like(u_start),
-        "started": jnp.asarray(False), "tries": jnp.asarray(0), "steps": jnp.asarray(0),
+        "started": jnp.asarray(False), "fresh": jnp.asarray(True), "tries": jnp.asarray(0),
+        "steps": jnp.asarray(0),
         "done": jnp.asarray(False), "stop": jnp.asarray(False),
     }  # fmt: skip
 
     def tolerance(u):
         return atol + rtol * jnp.max(jnp.abs(u))
 
-    def accepted(c, value, gradient, hessian, taylor):
+    def accepted(c, value, gradient, hessian, taylor, error):
         start = ~c["started"]
-        moved = jnp.max(jnp.abs(c["trial"] - c["u"]))
-        converged = ~start & ((moved <= tolerance(c["u"])) | jnp.all(gradient == 0))
-        steps = c["steps"] + jnp.where(start, 0, 1)
         u = c["trial"]
+        exact = error <= tolerance(u)
+        moved = jnp.max(jnp.abs(u - c["u"]))
+        # (A fresh pass re-evaluates a small step: its own Newton step decides.)
+        moved_little = ~c["fresh"] & (moved <= tolerance(c["u"]))
+        converged = ~start & exact & (moved_little | jnp.all(gradient == 0))
+        steps = c["steps"] + jnp.where(start, 0, 1)
         direction = _direction(gradient, hessian)
         last = jnp.clip(u + direction, -half_pi, half_pi)
         small = jnp.max(jnp.abs(last - u)) <= tolerance(u)
         more = ~converged & (steps < max_steps)
-        take_small = more & small
+        take_small = more & small & exact
         return {
             "u": jnp.where(take_small, last, u), "value": value, "gradient": gradient,
             "hessian": hessian, "taylor": taylor, "at": u, "trial": last,
-            "halve": direction * 0.5, "started": True,
+            "halve": direction * 0.5, "started": True, "fresh": more & small & ~exact,
             "tries": jnp.asarray(1), "steps": steps + jnp.where(take_small, 1, 0),
-            "done": converged | take_small, "stop": ~more | small,
+            "done": converged | take_small, "stop": ~more | take_small,
         }  # fmt: skip
 
     def rejected(c):
@@ -204,22 +233,23 @@ def _search(derivatives, u_start, atol, rtol, max_steps):
             "halve": c["halve"] * 0.5,
             "tries": c["tries"] + 1,
             "steps": c["steps"] + jnp.where(if_more, 0, 1),
+            "fresh": False,
             "done": ~if_more,
             "stop": ~if_more,
         }
 
     def body(c):
-        value, gradient, hessian, taylor = derivatives(c["trial"])
-        lower = ~c["started"] | (value < c["value"])
+        value, gradient, hessian, taylor, error = derivatives(c["trial"], c["taylor"], c["fresh"])
+        lower = ~c["started"] | c["fresh"] | (value < c["value"])
         return jax.lax.cond(
             lower,
-            lambda _: accepted(c, value, gradient, hessian, taylor),
+            lambda _: accepted(c, value, gradient, hessian, taylor, error),
             lambda _: rejected(c),
             None,
         )
 
     out = jax.lax.while_loop(lambda c: ~c["stop"], body, carry)
-    return out["u"], out["steps"], out["done"], (out["taylor"], out["u"] - out["at"])
+    return out["u"], out["steps"], out["done"], (out["taylor"], out["at"])
 
 
 def newton_solve(u0: dict, data: dict, problem: Problem) -> dict:
@@ -228,7 +258,7 @@ def newton_solve(u0: dict, data: dict, problem: Problem) -> dict:
     derivatives, final = _loss_derivatives(problem, data)
     atol, rtol = problem.solver.atol, problem.solver.rtol
     u_start = jnp.stack([jnp.asarray(u0[n]) for n in names])
-    u, steps, done, expansion = _search(derivatives, u_start, atol, rtol, problem.max_steps)
+    u, steps, done, (taylor, at) = _search(derivatives, u_start, atol, rtol, problem.max_steps)
     _, transforms = residual_fn(problem)
     u_dict = dict(zip(names, u, strict=True))
     # The loss from the five sums, as the search saw them (expanded to a last step below
@@ -239,11 +269,16 @@ def newton_solve(u0: dict, data: dict, problem: Problem) -> dict:
     if final is None:  # k > 2 columns (GGX): summed from the residual, as before
         params, loss, rmse, rel = losses(problem, shape, data)
         return _outputs(u_dict, params, loss, rmse, rel, steps, done)
-    coefficients, loss = final(*expansion)
+    coefficients, loss = final(taylor, at, u)
+
+    def exact_loss(coefficients):
+        columns = (data["b1"], *lobe_columns(problem, shape, data))
+        return projected_square_sum(coefficients, columns, data) + data.get("constant", 0.0)
+
     loss = jax.lax.cond(
         loss > EXACT_SUM_RTOL * data["energy"],
         lambda _: loss,
-        lambda _: losses(problem, shape, data)[1],
+        lambda _: exact_loss(coefficients),
         None,
     )
     params = {**shape, **linear_params(problem, coefficients)}

@@ -136,7 +136,9 @@ def solver_arrays(problem: Problem, rows: FitRows, dtype, *, compress: bool = Tr
 def _grid_projection_arrays(problem: Problem, rows: FitRows, grid, dtype, compress: bool):
     """`solver_arrays` under variable projection for rows of the full MERL grid: a, b1 and
     the features (padded, read-only) or the merge basis come from `grid`; only ya = a * y
-    (from the channel-major padded values) and what depends on it are computed."""
+    (from the channel-major padded values) and what depends on it are computed. A power
+    lobe's rows keep the padded values themselves ("y", no copy): its search forms a y as
+    it sums (`fitting.solve.weighted_values`)."""
     form = problem.form
     energy = rows.energy  # sum(ya * ya), computed once for the rows (shared by the models)
     basis = grid.merge_basis(form) if compress else None
@@ -145,10 +147,13 @@ def _grid_projection_arrays(problem: Problem, rows: FitRows, grid, dtype, compre
         return cast_arrays(pad_rows(merged, len(merged["b1"]), {}), dtype)
     features = grid.padded_features(form) if form.lobe is not None else {}
     a_pad = grid.a_padded()
-    ya = aligned_empty(rows.padded_values.shape)
-    np.multiply(a_pad, rows.padded_values, out=ya)
-    arrays = {"b1": grid.b1_padded(), "s2": a_pad, "ya": ya, "features": features,
+    arrays = {"b1": grid.b1_padded(), "s2": a_pad, "features": features,
               "energy": np.asarray(energy)}  # fmt: skip
+    if form.power_scale is not None:
+        arrays["y"] = rows.padded_values
+    else:
+        arrays["ya"] = aligned_empty(rows.padded_values.shape)
+        np.multiply(a_pad, rows.padded_values, out=arrays["ya"])
     return cast_arrays(arrays, dtype)
 
 

@@ -39,6 +39,11 @@ class SeparableForm:
     without Fresnel, L, and ks F L = (ks f0) L + (ks (1 - f0)) w L: three linear columns per
     channel (a/pi, a L, a w L) with coefficients kd, p = ks f0, q = ks (1 - f0), all >= 0.
     Such forms have no `core` (three columns do not merge).
+
+    `power_scale` (Phong, Blinn-Phong): the lobe is a power lobe, power_scale(n) x^n with
+    n = `exponent` and the features log_x = log x, positive = x > 0 (0 where x <= 0). Its
+    derivatives in n are those of x^n = exp(n log x), so the exact Newton search needs only
+    moments of x^n (log x)^k per pass (`newton`).
     """
 
     model_name: str
@@ -49,6 +54,7 @@ class SeparableForm:
     group_features: tuple[str, ...] = ()
     log_scale: str | None = None
     fresnel: str | None = None
+    power_scale: Callable[[jnp.ndarray], jnp.ndarray] | None = None
 
     @property
     def n_columns(self) -> int:
@@ -77,9 +83,13 @@ def _phong_features(wi: np.ndarray, wo: np.ndarray) -> dict[str, np.ndarray]:
     return {"log_x": log_x, "positive": positive}
 
 
+def _phong_scale(n: jnp.ndarray) -> jnp.ndarray:
+    return (n + 2.0) / (2.0 * jnp.pi)
+
+
 def _phong_lobe(shape: Mapping[str, jnp.ndarray], f: Features) -> jnp.ndarray:
     n = shape["exponent"]
-    return (n + 2.0) / (2.0 * jnp.pi) * _power_lobe(f["log_x"], f["positive"], n)
+    return _phong_scale(n) * _power_lobe(f["log_x"], f["positive"], n)
 
 
 def _half_terms(wi: np.ndarray, wo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -102,9 +112,13 @@ def _blinn_features(wi: np.ndarray, wo: np.ndarray) -> dict[str, np.ndarray]:
     return {"log_x": log_x, "positive": positive}
 
 
+def _blinn_scale(n: jnp.ndarray) -> jnp.ndarray:
+    return (n + 8.0) / (8.0 * jnp.pi)
+
+
 def _blinn_lobe(shape: Mapping[str, jnp.ndarray], f: Features) -> jnp.ndarray:
     n = shape["exponent"]
-    return (n + 8.0) / (8.0 * jnp.pi) * _power_lobe(f["log_x"], f["positive"], n)
+    return _blinn_scale(n) * _power_lobe(f["log_x"], f["positive"], n)
 
 
 def _torrance_features(wi: np.ndarray, wo: np.ndarray) -> dict[str, np.ndarray]:
@@ -169,11 +183,11 @@ SEPARABLE_FORMS: Mapping[str, SeparableForm] = MappingProxyType(
         "lambert": SeparableForm("lambert", (), _no_features, None),
         "phong": SeparableForm(
             "phong", ("exponent",), _phong_features, _phong_lobe, _phong_lobe,
-            ("log_x", "positive"),
+            ("log_x", "positive"), power_scale=_phong_scale,
         ),
         "blinn-phong": SeparableForm(
             "blinn-phong", ("exponent",), _blinn_features, _blinn_lobe, _blinn_lobe,
-            ("log_x", "positive"),
+            ("log_x", "positive"), power_scale=_blinn_scale,
         ),
         "torrance-sparrow": SeparableForm(
             "torrance-sparrow", ("roughness", "f0"), _torrance_features, _torrance_lobe,

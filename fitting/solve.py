@@ -51,10 +51,17 @@ def lobe_columns(problem: Problem, shape: Mapping, data: Mapping) -> tuple:
     return (b2, b2 * data["features"][form.fresnel])
 
 
+def weighted_values(data: Mapping) -> jnp.ndarray:
+    """ya = a y (3, N), the targets of variable projection: held as "ya", or formed from
+    s2 = a and the values "y" where a power lobe's rows keep only those (see
+    `fitting.prepare`)."""
+    return data["ya"] if "ya" in data else data["s2"] * data["y"]
+
+
 def albedos(problem: Problem, shape: Mapping, data: Mapping):
     """Closed-form non-negative linear coefficients (k arrays of shape (3,): kd, ks, or kd,
     ks f0, ks (1 - f0)) for given shape parameters, and their columns (b1, ...)."""
-    b1, ya = data["b1"], data["ya"]
+    b1, ya = data["b1"], weighted_values(data)
     g11 = jnp.sum(b1 * b1)
     h1 = jnp.sum(b1 * ya, axis=-1)
     if problem.form.lobe is None:
@@ -84,7 +91,7 @@ def linear_params(problem: Problem, coefficients: tuple) -> dict:
 
 
 def projected_residual(coefficients: tuple, columns: tuple, data) -> jnp.ndarray:
-    r = data["ya"]
+    r = weighted_values(data)
     for c, b in zip(coefficients, columns, strict=True):
         r = r - c[:, None] * b[None, :]
     return r
@@ -93,10 +100,9 @@ def projected_residual(coefficients: tuple, columns: tuple, data) -> jnp.ndarray
 def projected_square_sum(coefficients: tuple, columns: tuple, data) -> jnp.ndarray:
     """The sum of the squared `projected_residual`, one channel at a time (XLA would hold
     (3, N) broadcasts of the columns otherwise)."""
-    ya = data["ya"]
-    total = jnp.zeros((), ya.dtype)
-    for channel in range(3):
-        r = ya[channel]
+    total = jnp.zeros((), columns[0].dtype)
+    for channel in range(3):  # a y_c formed here where the data keep y (no (3, N) array)
+        r = data["ya"][channel] if "ya" in data else data["s2"] * data["y"][channel]
         for c, b in zip(coefficients, columns, strict=True):
             r = r - c[channel] * b
         total = total + jnp.sum(r * r)

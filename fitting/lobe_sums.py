@@ -1,0 +1,134 @@
+"""Sums over the rows for the exact search of `fitting.newton`: one pass for many sums
+(`row_sums`), the projected loss as a function of a lobe's sums (`two_column_loss`), and
+the power lobes' moments and the model of the loss they give (`power_loss_derivatives`)."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+
+from .nnls import nnls2
+from .problem import Problem
+from .solve import physical, residual_fn, weighted_values
+
+ROW_BLOCK = 4096
+"""Rows per partial sum of `row_sums` (at most: the largest power of two that divides the
+rows)."""
+
+
+def row_sums(terms: tuple) -> list:
+    """The sums over the rows (the last axis) of (N,) arrays, in one variadic reduction, so
+    that what they share is computed once per row and none is held (XLA would give each
+    sum its own loop): blocks of rows first, then the blocks' partial sums."""
+    total = terms[0].shape[-1]
+    block = math.gcd(total, ROW_BLOCK)
+    blocks = tuple(t.reshape(total // block, block) for t in terms)
+    zeros = tuple(jnp.zeros((), t.dtype) for t in terms)
+    partial = jax.lax.reduce(blocks, zeros, lambda a, b: tuple(map(jnp.add, a, b)), (1,))
+    return [p.sum() for p in partial]
+
+
+def _power_moments(n, data: dict, order: int) -> jnp.ndarray:
+    """(order + 1, 5) moments of a power lobe (`SeparableForm.power_scale`) at exponent n:
+    row k sums e L^k times (b1, ya_0, ya_1, ya_2, e), with e = s2 x^n (0 where x <= 0) and
+    L = log x, in one pass over the rows (`row_sums`)."""
+    log_x, s2 = data["features"]["log_x"], data["s2"]
+    e = jnp.where(data["features"]["positive"], s2 * jnp.exp(n * log_x), 0.0)
+    weights = [e]
+    for _ in range(order):
+        weights.append(weights[-1] * log_x)
+    terms = []
+    for w in weights:
+        if "ya" in data:
+            terms += [w * data["b1"], *(w * ya_c for ya_c in data["ya"]), w * e]
+        else:  # (w s2) y_c: a product that depends on n, so that XLA does not hold a y
+            terms += [w * data["b1"], *((w * s2) * y_c for y_c in data["y"]), w * e]
+    return jnp.stack(row_sums(tuple(terms))).reshape(order + 1, 5)
+
+
+def two_column_loss(data: dict):
+    """(S -> L, S -> (kd, ks)): the projected loss and the closed-form coefficients of the
+    sums S = (b1.b2, b2.b2, ya_c.b2) of a lobe column b2."""
+    b1 = data["b1"]
+    g11, *h1 = row_sums((b1 * b1, *(b1 * ya_c for ya_c in weighted_values(data))))
+    h1 = jnp.stack(h1)
+    constant = data["energy"]  # sum ya^2 + the merged rows' constant (see `merge_values`)
+
+    def coefficients(s):
+        return nnls2(g11, s[0], s[1], h1, s[2:])
+
+    def loss_of_sums(s):
+        kd, ks = coefficients(s)
+        quadratic = kd * kd * g11 + 2.0 * kd * ks * s[0] + ks * ks * s[1]
+        return jnp.sum(quadratic - 2.0 * (kd * h1 + ks * s[2:])) + constant
+
+    return loss_of_sums, coefficients
+
+
+POWER_ORDER = 4
+"""Moments per pass of a power lobe: the sums' Taylor series in the exponent to this order."""
+POWER_TRUST = 0.01
+"""A point within |log(n / n_pass)| <= this of the last pass is evaluated on its model."""
+
+
+def power_loss_derivatives(problem: Problem, data: dict):
+    """`fitting.newton._loss_derivatives` of a power lobe c(n) x^n (`SeparableForm.power_scale`).
+
+    One pass at exponent n_a gives the moments sum e L^k (b1, ya_c, e), k <= POWER_ORDER,
+    with e = s2 x^n_a and L = log x (`_power_moments`). Since x^(n_a + d) = e e^(d L), they
+    give every sum S at n_a + d as a Taylor series in d: exact in value and derivatives at
+    d = 0, and a model of the loss near n_a with an error O(d^(POWER_ORDER + 1)).
+
+    A point within POWER_TRUST of the last pass is evaluated on that pass's model, with no
+    pass over the rows; its error (the search's fifth output) is the Newton step's change
+    from the series' next term, estimated as the last term's times the ratio of the last
+    two. The search converges only where that error is below its tolerance."""
+    _, transforms = residual_fn(problem)
+    loss_of_sums, coefficients = two_column_loss(data)
+    scale = problem.form.power_scale
+    factorial = [float(math.factorial(k)) for k in range(POWER_ORDER + 1)]
+
+    def exponent(u):
+        return physical(transforms, {"exponent": u[0]}, data)["exponent"]
+
+    def model_sums(taylor, u, orders=range(POWER_ORDER + 1)):
+        m, n_a = taylor
+        d = exponent(u) - n_a
+        series = sum(m[k] * d**k / factorial[k] for k in orders)
+        square = sum(m[k, 4] * (2.0 * d) ** k / factorial[k] for k in orders)
+        c = scale(n_a + d)
+        return jnp.concatenate([c * series[:1], (c * c * square)[None], c * series[1:4]])
+
+    def derivatives(u, previous, fresh):
+        n = exponent(u)
+        if previous is None:  # no pass before
+            taylor = (_power_moments(n, data, POWER_ORDER), n)
+        else:
+            far = ~(jnp.abs(jnp.log(n / previous[1])) <= POWER_TRUST)
+            taylor = jax.lax.cond(
+                fresh | far, lambda: (_power_moments(n, data, POWER_ORDER), n), lambda: previous
+            )
+        s, s_u = model_sums(taylor, u), jax.jacfwd(model_sums, argnums=1)(taylor, u)
+        s_uu = jax.jacfwd(jax.jacfwd(model_sums, argnums=1), argnums=1)(taylor, u)
+        value, f_s = jax.value_and_grad(loss_of_sums)(s)
+        f_ss = jax.hessian(loss_of_sums)(s)
+        gradient = f_s @ s_u
+        hessian = s_u.T @ f_ss @ s_u + jnp.einsum("a,ajk->jk", f_s, s_uu)
+        # The gradient's part from the series' last term, times the ratio of the last two.
+        m, d = taylor[0], n - taylor[1]
+        last = jax.jacfwd(model_sums, argnums=1)(taylor, u, (POWER_ORDER,))  # (5, 1)
+        per_column = jnp.abs(jnp.stack([d, d, d, d, 2.0 * d]) * m[POWER_ORDER]) / POWER_ORDER
+        before = jnp.abs(m[POWER_ORDER - 1])
+        ratio = jnp.max(jnp.where(before > 0, per_column / jnp.where(before > 0, before, 1.0), 0))
+        slip = jnp.abs(f_s @ last[:, 0]) * ratio
+        curvature = hessian[0, 0]
+        error = jnp.where(slip > 0, slip / jnp.where(curvature > 0, curvature, 0.0), 0.0)
+        return value, gradient, hessian, taylor, error
+
+    def final(taylor, at, u):
+        s = model_sums(taylor, u)
+        return coefficients(s), loss_of_sums(s)
+
+    return derivatives, final
