@@ -25,8 +25,8 @@ compiled) once.
 Power lobes (Phong, Blinn-Phong: c(n) x^n) need no derivatives per row: one pass gives the
 moments of x^n (log x)^k, k <= 4, hence the sums as a Taylor series in the exponent: a
 model of the loss near the pass's exponent, on which the search takes its steps there
-without passing over the rows again (`fitting.lobe_sums.power_loss_derivatives`). A polish from the thinned
-search's answer then takes one or two passes over the full grid.
+without passing over the rows again (`fitting.lobe_sums.power_loss_derivatives`). A
+polish from the thinned search's answer then takes one or two passes over the full grid.
 """
 
 from __future__ import annotations
@@ -61,8 +61,8 @@ def _loss_derivatives(problem: Problem, data: dict):
     derivatives: (u (p,), the last expansion, whether to pass over the rows anyway) ->
     (L, gradient (p,), Hessian (p, p), expansion, error), the error being how far the
     Newton step from u may be off (0: from a pass over the rows at u; see
-    `fitting.lobe_sums.power_loss_derivatives`); final: (expansion at u_a, u_a, u) -> (the closed-form
-    coefficients, L) at u near u_a, from no pass (None: sum the residual)."""
+    `fitting.lobe_sums.power_loss_derivatives`); final: (expansion at u_a, u_a, u) -> (the
+    closed-form coefficients, L) at u near u_a, from no pass (None: sum the residual)."""
     if problem.form.power_scale is not None and problem.search_names == ("exponent",):
         return power_loss_derivatives(problem, data)
     pass_derivatives, final = (
