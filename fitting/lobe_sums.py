@@ -52,7 +52,7 @@ def two_column_loss(data: dict):
     """(S -> L, S -> (kd, ks)): the projected loss and the closed-form coefficients of the
     sums S = (b1.b2, b2.b2, ya_c.b2) of a lobe column b2."""
     b1 = data["b1"]
-    g11, *h1 = row_sums((b1 * b1, *(b1 * ya_c for ya_c in weighted_values(data))))
+    g11, *h1 = row_sums((b1 * b1, *(b1 * weighted_values(data, c) for c in range(3))))
     h1 = jnp.stack(h1)
     constant = data["energy"]  # sum ya^2 + the merged rows' constant (see `merge_values`)
 
@@ -103,13 +103,15 @@ def power_loss_derivatives(problem: Problem, data: dict):
 
     def derivatives(u, previous, fresh):
         n = exponent(u)
+
+        def passed():
+            return _power_moments(n, data, POWER_ORDER), n
+
         if previous is None:  # no pass before
-            taylor = (_power_moments(n, data, POWER_ORDER), n)
+            taylor = passed()
         else:
             far = ~(jnp.abs(jnp.log(n / previous[1])) <= POWER_TRUST)
-            taylor = jax.lax.cond(
-                fresh | far, lambda: (_power_moments(n, data, POWER_ORDER), n), lambda: previous
-            )
+            taylor = jax.lax.cond(fresh | far, passed, lambda: previous)
         s, s_u = model_sums(taylor, u), jax.jacfwd(model_sums, argnums=1)(taylor, u)
         s_uu = jax.jacfwd(jax.jacfwd(model_sums, argnums=1), argnums=1)(taylor, u)
         value, f_s = jax.value_and_grad(loss_of_sums)(s)
@@ -123,8 +125,9 @@ def power_loss_derivatives(problem: Problem, data: dict):
         before = jnp.abs(m[POWER_ORDER - 1])
         ratio = jnp.max(jnp.where(before > 0, per_column / jnp.where(before > 0, before, 1.0), 0))
         slip = jnp.abs(f_s @ last[:, 0]) * ratio
-        curvature = hessian[0, 0]
-        error = jnp.where(slip > 0, slip / jnp.where(curvature > 0, curvature, 0.0), 0.0)
+        curvature = hessian[0, 0]  # none (<= 0): no minimum near, the step is never trusted
+        step_slip = slip / jnp.where(curvature > 0, curvature, 1.0)
+        error = jnp.where(slip > 0, jnp.where(curvature > 0, step_slip, jnp.inf), 0.0)
         return value, gradient, hessian, taylor, error
 
     def final(taylor, at, u):

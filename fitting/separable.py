@@ -43,7 +43,7 @@ class SeparableForm:
     `power_scale` (Phong, Blinn-Phong): the lobe is a power lobe, power_scale(n) x^n with
     n = `exponent` and the features log_x = log x, positive = x > 0 (0 where x <= 0). Its
     derivatives in n are those of x^n = exp(n log x), so the exact Newton search needs only
-    moments of x^n (log x)^k per pass (`newton`).
+    moments of x^n (log x)^k per pass (`fitting.lobe_sums`).
     """
 
     model_name: str

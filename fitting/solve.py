@@ -51,11 +51,13 @@ def lobe_columns(problem: Problem, shape: Mapping, data: Mapping) -> tuple:
     return (b2, b2 * data["features"][form.fresnel])
 
 
-def weighted_values(data: Mapping) -> jnp.ndarray:
-    """ya = a y (3, N), the targets of variable projection: held as "ya", or formed from
-    s2 = a and the values "y" where a power lobe's rows keep only those (see
-    `fitting.prepare`)."""
-    return data["ya"] if "ya" in data else data["s2"] * data["y"]
+def weighted_values(data: Mapping, channel: int | None = None) -> jnp.ndarray:
+    """ya = a y (3, N), the targets of variable projection, or its row `channel` (N,): held
+    as "ya", or formed from s2 = a and the values "y" where a power lobe's rows keep only
+    those (see `fitting.prepare`)."""
+    if "ya" in data:
+        return data["ya"] if channel is None else data["ya"][channel]
+    return data["s2"] * (data["y"] if channel is None else data["y"][channel])
 
 
 def albedos(problem: Problem, shape: Mapping, data: Mapping):
@@ -101,8 +103,8 @@ def projected_square_sum(coefficients: tuple, columns: tuple, data) -> jnp.ndarr
     """The sum of the squared `projected_residual`, one channel at a time (XLA would hold
     (3, N) broadcasts of the columns otherwise)."""
     total = jnp.zeros((), columns[0].dtype)
-    for channel in range(3):  # a y_c formed here where the data keep y (no (3, N) array)
-        r = data["ya"][channel] if "ya" in data else data["s2"] * data["y"][channel]
+    for channel in range(3):  # one channel's targets at a time (no (3, N) array of a y)
+        r = weighted_values(data, channel)
         for c, b in zip(coefficients, columns, strict=True):
             r = r - c[channel] * b
         total = total + jnp.sum(r * r)
