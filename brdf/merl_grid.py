@@ -84,10 +84,16 @@ def grid_directions(bin_position: str = "centre") -> tuple[np.ndarray, np.ndarra
 
 @functools.lru_cache(maxsize=len(BIN_POSITIONS))
 def _grid_directions(bin_position: str) -> tuple[np.ndarray, np.ndarray]:
+    # `directions_from_half_diff` of the grid's angles, the same operations on the same
+    # numbers (so the same values), one theta_half at a time: no full-size temporaries.
     theta_h, theta_d, phi_d = grid_angles(bin_position)
-    wi, wo = directions_from_half_diff(
-        theta_h[:, None, None], theta_d[None, :, None], phi_d[None, None, :]
-    )
+    sin_td = np.sin(theta_d)[:, None]
+    dx, dy = sin_td * np.cos(phi_d), sin_td * np.sin(phi_d)  # (90, 180)
+    dz = np.broadcast_to(np.cos(theta_d)[:, None], dx.shape)
+    wi, wo = np.empty((*MERL_SHAPE, 3)), np.empty((*MERL_SHAPE, 3))
+    for i, (cos_h, sin_h) in enumerate(zip(np.cos(theta_h), np.sin(theta_h), strict=True)):
+        wi[i] = np.stack([dx * cos_h + dz * sin_h, dy, dz * cos_h - dx * sin_h], axis=-1)
+        wo[i] = np.stack([-dx * cos_h + dz * sin_h, -dy, dz * cos_h + dx * sin_h], axis=-1)
     for a in (wi, wo):
         a.setflags(write=False)
     _COMPUTED[bin_position] = (wi, wo)

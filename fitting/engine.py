@@ -303,6 +303,7 @@ def fit_many(
     for item in datasets:
         name, rows, metadata = _dataset_rows(*item, options)
         del item  # the data set is not held while its rows are fitted, nor the next one loaded
+        release_free_memory()  # its pages (and what loading it freed) go back first
         for model in models:
             result = _fit_rows(model, rows, options, name, metadata, time.perf_counter())
             results.append(result)

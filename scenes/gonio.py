@@ -344,6 +344,9 @@ def measure_merl(
                 chunk = np.minimum(chunk, ceiling)
             values[start + first : start + first + len(chunk)] = chunk
     _drop_missing(values, missing_fraction, missing_rng)  # the valid cells of the whole grid
+    import drjit as dr
+
+    dr.flush_malloc_cache()  # Dr.Jit keeps the measurement's freed buffers (~17 MB) otherwise
     metadata = _metadata(
         name, spec, bin_position=bin_position, noise=noise, missing_fraction=missing_fraction,
         clamp=clamp, seed=seed,

@@ -170,6 +170,17 @@ def test_grid_directions_own_cell(bin_position):
     assert np.array_equal(i_pd, grid[2])
 
 
+@pytest.mark.parametrize("bin_position", BIN_POSITIONS)
+def test_grid_directions_are_those_of_the_cells_angles(bin_position):
+    from brdf.merl_grid import directions_from_half_diff, grid_angles
+
+    angles = np.meshgrid(*grid_angles(bin_position), indexing="ij")
+    for built, expected in zip(
+        grid_directions(bin_position), directions_from_half_diff(*angles), strict=True
+    ):
+        assert np.array_equal(built, expected)  # bit for bit
+
+
 def test_grid_directions_bin_positions_differ_by_the_sqrt_mapping():
     wi_c, wo_c = grid_directions("centre")
     h = (wi_c + wo_c) / np.linalg.norm(wi_c + wo_c, axis=-1, keepdims=True)
