@@ -39,6 +39,7 @@ from .merl_grid import (  # noqa: F401  (re-exported: the grid belongs to the fo
     MERL_SHAPE,
     N_CELLS,
     PHI_FOLD,
+    cell_directions,
     cell_weights,
     check_bin_position,
     directions_from_half_diff,
@@ -125,25 +126,30 @@ class MERLTable:
             )
         if not isinstance(stride, int | np.integer) or stride < 1:
             raise InvalidParameterError(f"stride: {stride!r}, expected an integer >= 1")
-        wi, wo = grid_directions(position)
-        step = slice(None, None, int(stride))
-        weights = shared_cell_weights()  # read-only, shared by every table at stride 1
-        if stride > 1:
-            for axis, n in enumerate(MERL_SHAPE):
-                weights = np.add.reduceat(weights, np.arange(0, n, stride), axis=axis)
+        metadata = self.samples_metadata(position, int(stride))
+        if stride == 1:  # views of the grid's shared read-only arrays (fits recognise them)
+            wi, wo = (a.reshape(-1, 3) for a in grid_directions(position))
+            return Samples(wi, wo, self.values.reshape(-1, 3),
+                           shared_cell_weights().reshape(-1), metadata)  # fmt: skip
+        kept = [np.arange(0, n, stride) for n in MERL_SHAPE]
+        cells = np.ravel_multi_index(np.meshgrid(*kept, indexing="ij"), MERL_SHAPE).reshape(-1)
+        weights = shared_cell_weights()
+        for axis, start in enumerate(kept):
+            weights = np.add.reduceat(weights, start, axis=axis)
+        values = np.take(self.values.reshape(-1, 3), cells, axis=0)
+        return Samples(*cell_directions(position, cells), values, weights.reshape(-1), metadata)
+
+    def samples_metadata(self, position: str, stride: int = 1) -> dict:
+        """The metadata of `to_samples` at bin position `position` and `stride`: the
+        table's, and which position was used (and the recorded one, where it records one)."""
         metadata = dict(self.metadata)
         metadata.update(
             bin_position=position, assumed_bin_position=position, stride=int(stride), grid="merl"
         )
+        recorded = self.metadata.get("bin_position")
         if recorded is not None:
             metadata["recorded_bin_position"] = recorded
-        return Samples(
-            wi[step, step, step].reshape(-1, 3),
-            wo[step, step, step].reshape(-1, 3),
-            self.values[step, step, step].reshape(-1, 3),
-            weights.reshape(-1),
-            metadata,
-        )
+        return metadata
 
 
 def sidecar_path(path: str | os.PathLike) -> Path:

@@ -82,18 +82,51 @@ def grid_directions(bin_position: str = "centre") -> tuple[np.ndarray, np.ndarra
     return _grid_directions(bin_position)
 
 
+_ROW = MERL_SHAPE[1] * MERL_SHAPE[2]
+"""Cells per theta_half."""
+
+
+def _pair(dx, dy, dz, cos_h, sin_h) -> tuple[np.ndarray, np.ndarray]:
+    """wi, wo (..., 3): the difference vector (dx, dy, dz) and its mirror (-dx, -dy, dz)
+    rotated by theta_half about +y (`directions_from_half_diff`'s operations)."""
+    wi = np.stack([dx * cos_h + dz * sin_h, dy, dz * cos_h - dx * sin_h], axis=-1)
+    wo = np.stack([-dx * cos_h + dz * sin_h, -dy, dz * cos_h + dx * sin_h], axis=-1)
+    return wi, wo
+
+
+def cell_directions(bin_position: str, cells: slice | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """wi, wo (n, 3) of the cells `cells` (a slice of the flat cell order, or their flat
+    indices): the values `grid_directions` holds there (`directions_from_half_diff`, the
+    same operations on the same numbers), computed without the whole grid."""
+    check_bin_position(bin_position)
+    theta_h, theta_d, phi_d = grid_angles(bin_position)
+    sin_td, cos_td = np.sin(theta_d), np.cos(theta_d)
+    cos_pd, sin_pd = np.cos(phi_d), np.sin(phi_d)
+    cos_h, sin_h = np.cos(theta_h), np.sin(theta_h)
+    if not isinstance(cells, slice):  # scattered cells: their own angles
+        i_h, rest = np.divmod(np.asarray(cells), _ROW)
+        i_d, i_p = np.divmod(rest, MERL_SHAPE[2])
+        dx, dy = sin_td[i_d] * cos_pd[i_p], sin_td[i_d] * sin_pd[i_p]
+        return _pair(dx, dy, cos_td[i_d], cos_h[i_h], sin_h[i_h])
+    start, stop, step = cells.indices(N_CELLS)
+    if step != 1:
+        return cell_directions(bin_position, np.arange(start, stop, step))
+    # whole theta_half rows (one (90, 180) plane of difference vectors), then cut
+    first, last = start // _ROW, -(-stop // _ROW)
+    dx = (sin_td[:, None] * cos_pd).reshape(-1)
+    dy = (sin_td[:, None] * sin_pd).reshape(-1)
+    dz = np.repeat(cos_td, MERL_SHAPE[2])
+    wi, wo = np.empty((max(stop - start, 0), 3)), np.empty((max(stop - start, 0), 3))
+    for i in range(first, last):
+        rows = slice(max(start - i * _ROW, 0), min(stop - i * _ROW, _ROW))
+        out = slice(i * _ROW + rows.start - start, i * _ROW + rows.stop - start)
+        wi[out], wo[out] = _pair(dx[rows], dy[rows], dz[rows], cos_h[i], sin_h[i])
+    return wi, wo
+
+
 @functools.lru_cache(maxsize=len(BIN_POSITIONS))
 def _grid_directions(bin_position: str) -> tuple[np.ndarray, np.ndarray]:
-    # `directions_from_half_diff` of the grid's angles, the same operations on the same
-    # numbers (so the same values), one theta_half at a time: no full-size temporaries.
-    theta_h, theta_d, phi_d = grid_angles(bin_position)
-    sin_td = np.sin(theta_d)[:, None]
-    dx, dy = sin_td * np.cos(phi_d), sin_td * np.sin(phi_d)  # (90, 180)
-    dz = np.broadcast_to(np.cos(theta_d)[:, None], dx.shape)
-    wi, wo = np.empty((*MERL_SHAPE, 3)), np.empty((*MERL_SHAPE, 3))
-    for i, (cos_h, sin_h) in enumerate(zip(np.cos(theta_h), np.sin(theta_h), strict=True)):
-        wi[i] = np.stack([dx * cos_h + dz * sin_h, dy, dz * cos_h - dx * sin_h], axis=-1)
-        wo[i] = np.stack([-dx * cos_h + dz * sin_h, -dy, dz * cos_h + dx * sin_h], axis=-1)
+    wi, wo = (a.reshape(*MERL_SHAPE, 3) for a in cell_directions(bin_position, slice(None)))
     for a in (wi, wo):
         a.setflags(write=False)
     _COMPUTED[bin_position] = (wi, wo)

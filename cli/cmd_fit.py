@@ -82,14 +82,18 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _datasets(specs, args):
-    """(name, samples, reference) per spec, each resolved once, one at a time."""
+    """(name, data, reference) per spec, each resolved once, one at a time: a scene fit
+    takes samples (and the reference, for --select), a plain fit a whole MERL table as it
+    is (`scenes.load_data`: no array of its cells' directions is formed)."""
+    from scenes.sources import load_data
     from studies.scene_fit import load_with_reference
 
+    loading = dict(bin_position=args.bin_position, stride=args.stride, seed=args.seed)
     for spec in specs:
-        yield load_with_reference(
-            spec, bin_position=args.bin_position, stride=args.stride, seed=args.seed,
-            with_reference=bool(args.select),
-        )  # fmt: skip
+        if args.scene:
+            yield load_with_reference(spec, with_reference=bool(args.select), **loading)
+        else:
+            yield (*load_data(spec, **loading), None)
 
 
 def _fit_all(datasets, models, fit_options, total: int, quiet: bool) -> list:
@@ -103,7 +107,7 @@ def _fit_all(datasets, models, fit_options, total: int, quiet: bool) -> list:
             bar.update(1)
 
     try:
-        # (name, samples) of each; map holds no data set while the next one is loaded
+        # (name, data) of each; map holds no data set while the next one is loaded
         pairs = map(operator.itemgetter(0, 1), datasets)
         return fit_many(pairs, models, fit_options, progress=progress)
     finally:

@@ -56,7 +56,20 @@ def as_samples(data: Samples | MERLTable) -> Samples:
         return data
     if isinstance(data, MERLTable):
         return data.to_samples(bin_position=None)
-    raise InvalidParameterError(
+    raise _not_data(data)
+
+
+def _metadata(data: Samples | MERLTable) -> dict:
+    """The metadata of `data` (a MERL table: that of its samples, `as_samples`)."""
+    if isinstance(data, Samples):
+        return dict(data.metadata or {})
+    if isinstance(data, MERLTable):
+        return data.samples_metadata(data.bin_position)
+    raise _not_data(data)
+
+
+def _not_data(data: object) -> InvalidParameterError:
+    return InvalidParameterError(
         f"data must be Samples or a MERLTable, got {type(data).__name__} (turn names and "
         "paths into data with scenes.load_reflectance)"
     )
@@ -174,10 +187,9 @@ def fit(
     t_start = time.perf_counter()
     options = FitOptions.of(options, **settings)
     model = get_model(model)
-    samples = as_samples(data)
-    metadata = dict(samples.metadata or {})
+    metadata = _metadata(data)
     material = material or str(metadata.get("material", "unnamed"))
-    rows = fit_rows(samples, weights, options.grazing_cutoff_deg, material)
+    rows = fit_rows(data, weights, options.grazing_cutoff_deg, material)
     rows_s = time.perf_counter() - t_start
     return _fit_rows(model, rows, options, material, metadata, t_start, rows_s)
 
@@ -316,9 +328,8 @@ def fit_many(
 
 def _dataset_rows(name, data, options: FitOptions) -> tuple[str, FitRows, dict]:
     """(name, fitted rows, metadata) of one data set of `fit_many` (rows shared by the models)."""
-    samples = as_samples(data)
-    rows = fit_rows(samples, None, options.grazing_cutoff_deg, name)
-    return name, rows, dict(samples.metadata or {})
+    metadata = _metadata(data)
+    return name, fit_rows(data, None, options.grazing_cutoff_deg, name), metadata
 
 
 @functools.cache

@@ -6,9 +6,10 @@ and so the same fitted rows, the same geometric features of each model's lobe, t
 groups of rows that share those features, and the same bases those groups merge into
 (`fitting.merge.MergeBasis`). `GridGeometry`
 holds them, read-only, for one (bin position, grazing cut-off); a fit of such a table only
-gathers its values (`fitting.prepare.fit_rows` recognises the grid by identity, never by
-metadata, and falls back to the general path when a fitted cell is missing). The arrays are
-those the general path computes, in the same order, so fits are unchanged.
+gathers its values (`fitting.prepare.fit_rows` takes a `MERLTable` as it is, and recognises
+its samples at stride 1 by identity, never by metadata; it falls back to the general path
+when a fitted cell is missing). The arrays are those the general path computes, in the same
+order, so fits are unchanged. No array of the whole grid's directions is needed.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from brdf.merl_grid import grid_directions, shared_cell_weights
+from brdf.merl_grid import N_CELLS, cell_directions, shared_cell_weights
 
 from .merge import MergeBasis, group_rows, merge_basis
 from .prepare import FEATURE_FILLS, aligned_empty, fitted_rows_mask, padded_length
@@ -54,7 +55,7 @@ class GridGeometry:
     module docstring): `index` of the fitted cells, their cos(theta_i) and weights, the
     padded length, and per separable form (on first use) the basis its rows merge in, or,
     where they do not merge, their padded features.
-    Their directions are gathered from the grid's when asked for (`directions`), not held."""
+    Their directions are computed from their cells when asked for (`directions`), not held."""
 
     bin_position: str
     index: np.ndarray
@@ -65,9 +66,7 @@ class GridGeometry:
 
     def directions(self, rows: slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
         """(wi, wo) (n, 3) of the fitted `rows`, gathered from the grid's directions."""
-        index = self.index[rows]
-        return tuple(np.take(a.reshape(-1, 3), index, axis=0)
-                     for a in grid_directions(self.bin_position))  # fmt: skip
+        return cell_directions(self.bin_position, self.index[rows])
 
     def __len__(self) -> int:
         return len(self.index)
@@ -147,13 +146,18 @@ class GridGeometry:
 @functools.lru_cache(maxsize=4)
 def grid_geometry(bin_position: str, cutoff_deg: float) -> GridGeometry:
     """The `GridGeometry` of the full grid at `bin_position` for a grazing cut-off."""
-    wi, wo = (a.reshape(-1, 3) for a in grid_directions(bin_position))
     weights = shared_cell_weights().reshape(-1)
-    index = np.flatnonzero(fitted_rows_mask(wi, wo, weights, cutoff_deg))
+    mask, cos_i = np.empty(N_CELLS, dtype=bool), np.empty(N_CELLS)
+    for start in range(0, N_CELLS, FEATURE_CHUNK):  # the grid's directions are not held
+        cells = slice(start, start + FEATURE_CHUNK)
+        wi, wo = cell_directions(bin_position, cells)
+        mask[cells] = fitted_rows_mask(wi, wo, weights[cells], cutoff_deg)
+        cos_i[cells] = wi[:, 2]
+    index = np.flatnonzero(mask)
     return GridGeometry(
         bin_position=bin_position,
         index=_frozen(index),
-        cos_i=_frozen(np.take(wi[:, 2], index)),
+        cos_i=_frozen(np.take(cos_i, index)),
         weight=_frozen(np.take(weights, index)),
         n_padded=padded_length(len(index)),
     )

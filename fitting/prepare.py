@@ -18,6 +18,7 @@ import jax
 import numpy as np
 
 from brdf.errors import FitError, InvalidParameterError
+from brdf.merl import MERLTable
 from brdf.merl_grid import grid_position_of, is_shared_cell_weights
 
 from .merge import group_rows, merge_rows, merge_values
@@ -241,8 +242,30 @@ class FitRows:
         return float(total / (3.0 * self.weight.sum()))
 
 
-def fit_rows(samples, extra_weights, cutoff_deg: float, material: str) -> FitRows:
-    """The rows of `samples` that a fit uses (`fitted_mask`), extra weights multiplied in."""
+def _grid_rows(position: str, values, cutoff_deg: float) -> FitRows | None:
+    """The full grid's fitted rows of a table's cell `values` (..., 3) at `position` (None
+    where a fitted cell is missing: the general path then drops it)."""
+    from .grid import grid_geometry
+
+    grid = grid_geometry(position, float(cutoff_deg))
+    padded = grid.fitted_values(values.reshape(-1, 3))
+    fitted = padded[:, : len(grid)].T
+    if not np.isfinite(fitted).all():
+        return None
+    return FitRows(None, None, fitted, grid.weight, grid, padded)
+
+
+def fit_rows(data, extra_weights, cutoff_deg: float, material: str) -> FitRows:
+    """The rows of `data` (`Samples`, or a `MERLTable`: its cells at its recorded bin
+    position) that a fit uses (`fitted_mask`), extra weights multiplied in."""
+    if isinstance(data, MERLTable):
+        rows = None
+        if extra_weights is None:
+            rows = _grid_rows(data.bin_position, data.values, cutoff_deg)
+        if rows is not None:
+            return rows
+        return fit_rows(data.to_samples(), extra_weights, cutoff_deg, material)
+    samples = data
     n_total = len(samples.values)
     if extra_weights is not None:
         extra_weights = np.asarray(extra_weights, dtype=np.float64)
@@ -255,13 +278,9 @@ def fit_rows(samples, extra_weights, cutoff_deg: float, material: str) -> FitRow
             raise InvalidParameterError("weights must be >= 0")
     position = grid_position_of(samples.wi, samples.wo)
     if position is not None and extra_weights is None and is_shared_cell_weights(samples.weights):
-        from .grid import grid_geometry
-
-        grid = grid_geometry(position, float(cutoff_deg))
-        padded = grid.fitted_values(samples.values)
-        values = padded[:, : len(grid)].T
-        if np.isfinite(values).all():  # every fitted cell measured: the grid's own rows
-            return FitRows(None, None, values, grid.weight, grid, padded)
+        rows = _grid_rows(position, samples.values, cutoff_deg)
+        if rows is not None:
+            return rows
     mask = fitted_mask(samples, extra_weights, cutoff_deg)
     if not mask.any():
         raise FitError(

@@ -28,8 +28,9 @@ from brdf.errors import InvalidParameterError, UnknownNameError
 from brdf.merl import (
     BIN_POSITIONS,
     MERL_SHAPE,
+    N_CELLS,
     MERLTable,
-    grid_directions,
+    cell_directions,
     representable,
     representable_ceiling,
 )
@@ -327,13 +328,12 @@ def measure_merl(
         )
     _check_realism(noise, missing_fraction, clamp)
     name, spec, loaded = resolve_bsdf(bsdf)
-    wi, wo = (a.reshape(-1, 3) for a in grid_directions(bin_position))
     noise_rng, missing_rng = _realism_generators(seed)
     ceiling = None if clamp is None else representable_ceiling(clamp)
-    values = np.empty(wi.shape)
-    for start in range(0, len(wi), MEASURE_CHUNK):  # chunks bound the temporaries' memory
+    values = np.empty((N_CELLS, 3))
+    for start in range(0, N_CELLS, MEASURE_CHUNK):  # chunks bound the temporaries' memory
         cells = slice(start, start + MEASURE_CHUNK)
-        measured = _eval_loaded(loaded, wi[cells], wo[cells])
+        measured = _eval_loaded(loaded, *cell_directions(bin_position, cells))
         for first in range(0, len(measured), ROUND_CHUNK):  # rows in order: same noise
             rows = slice(first, first + ROUND_CHUNK)
             chunk = _noisy(measured[rows], noise, noise_rng)

@@ -81,6 +81,16 @@ def load_reflectance(
     ``bin_position`` is the one used. `.npz`: every `stride`-th sample, weights scaled so
     their total is kept. Missing samples stay NaN.
     """
+    name, data = load_data(spec, bin_position=bin_position, stride=stride, seed=seed)
+    return name, data.to_samples() if isinstance(data, MERLTable) else data
+
+
+def load_data(
+    spec: object, *, bin_position: str | None = None, stride: int = 1, seed: int = 0
+) -> tuple[str, MERLTable | Samples]:
+    """(material name, data) as a fit takes it (`fitting.fit`, `fitting.fit_many`): a MERL
+    table itself where it is read whole (stride 1) at its own bin position, so that no array
+    of its cells' directions is formed; otherwise `load_reflectance`'s samples."""
     if not isinstance(stride, int | np.integer) or isinstance(stride, bool) or stride < 1:
         raise InvalidParameterError(f"stride: {stride!r}, expected an integer >= 1")
     path = _data_path(spec)
@@ -91,10 +101,12 @@ def load_reflectance(
             scale = samples.weights.sum() / kept.weights.sum() if kept.weights.sum() > 0 else 1
             samples = Samples(kept.wi, kept.wo, kept.values, kept.weights * scale,
                               {**kept.metadata, "stride": int(stride)})  # fmt: skip
-    else:
-        table = load_table(spec, bin_position=bin_position, seed=seed)
-        samples = table.to_samples(bin_position=bin_position, stride=stride)
-    return str(samples.metadata.get("material", "unknown")), samples
+        return str(samples.metadata.get("material", "unknown")), samples
+    table = load_table(spec, bin_position=bin_position, seed=seed)
+    name = str(table.metadata.get("material", "unknown"))
+    if stride == 1 and bin_position in (None, table.bin_position):
+        return name, table
+    return name, table.to_samples(bin_position=bin_position, stride=stride)
 
 
 def synthesize(

@@ -48,7 +48,7 @@ def run_catalog_bench(
     options: FitOptions | None = None,
 ) -> CatalogRecord:
     """Synthesise `materials` (default: the whole catalog) and fit them all with `models`."""
-    from scenes import CATALOG, load_reflectance
+    from scenes import CATALOG, load_data
 
     names = list(materials or CATALOG)
 
@@ -57,7 +57,7 @@ def run_catalog_bench(
     def datasets():  # one at a time, as `brdf-fit fit --catalog` streams them
         for name in names:
             t0 = time.perf_counter()
-            data = load_reflectance(name, stride=stride)
+            data = load_data(name, stride=stride)
             synthesis.append(time.perf_counter() - t0)
             yield data
             del data  # not held while the next one is synthesised

@@ -181,6 +181,19 @@ def test_grid_directions_are_those_of_the_cells_angles(bin_position):
         assert np.array_equal(built, expected)  # bit for bit
 
 
+@pytest.mark.parametrize("bin_position", BIN_POSITIONS)
+def test_cell_directions_are_the_grids_at_those_cells(bin_position):
+    from brdf.merl_grid import N_CELLS, cell_directions
+
+    wi, wo = (a.reshape(-1, 3) for a in grid_directions(bin_position))
+    scattered = np.random.default_rng(0).integers(0, N_CELLS, 5000)
+    cuts = [slice(5, 17), slice(16199, 16201), slice(100000, 362144), slice(N_CELLS - 7, None),
+            slice(3, 1000, 7), slice(0, 0)]  # fmt: skip
+    for cells in [scattered, *cuts]:
+        got_wi, got_wo = cell_directions(bin_position, cells)
+        assert np.array_equal(got_wi, wi[cells]) and np.array_equal(got_wo, wo[cells])
+
+
 def test_grid_directions_bin_positions_differ_by_the_sqrt_mapping():
     wi_c, wo_c = grid_directions("centre")
     h = (wi_c + wo_c) / np.linalg.norm(wi_c + wo_c, axis=-1, keepdims=True)

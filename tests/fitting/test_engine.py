@@ -198,15 +198,36 @@ def test_fit_shared_grid_rows_equal_the_general_path(name, full_grid_table):
     assert shared.extra["solver_rows"] == general.extra["solver_rows"]
 
 
+def test_fit_of_a_table_is_that_of_its_samples_without_the_grids_directions(
+    full_grid_table, monkeypatch
+):
+    import brdf.merl_grid
+    from fitting.prepare import fit_rows
+
+    samples = full_grid_table.to_samples()
+    expected = fit("phong", samples, restarts=0)
+
+    def no_grid(position):
+        raise AssertionError("the whole grid's directions were formed")
+
+    monkeypatch.setattr(brdf.merl_grid, "_grid_directions", no_grid)
+    assert fit_rows(full_grid_table, None, 80.0, "x").grid is not None
+    result = fit("phong", full_grid_table, restarts=0)
+    assert result.params == expected.params and result.loss == expected.loss
+    assert result.extra["bin_position"] == expected.extra["bin_position"] == "centre"
+
+
 def test_fit_shared_grid_with_a_missing_cell_takes_the_general_path(full_grid_table):
     from fitting.prepare import fit_rows
 
     values = full_grid_table.values.copy()
     values[0, 0, 0] = np.nan  # a fitted cell (theta_h, theta_d, phi_d all near 0)
-    data = type(full_grid_table)(values, {"material": "holed"}).to_samples()
-    rows = fit_rows(data, None, 80.0, "x")
-    assert rows.grid is None and np.isfinite(rows.values).all()
-    assert len(rows) == len(fit_rows(full_grid_table.to_samples(), None, 80.0, "x")) - 1
+    holed = type(full_grid_table)(values, {"material": "holed"})
+    full = len(fit_rows(full_grid_table.to_samples(), None, 80.0, "x"))
+    for data in (holed.to_samples(), holed):
+        rows = fit_rows(data, None, 80.0, "x")
+        assert rows.grid is None and np.isfinite(rows.values).all()
+        assert len(rows) == full - 1
 
 
 def test_fit_float32_is_close_to_float64():

@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 
 from brdf.errors import DataFormatError, InvalidParameterError, UnknownNameError
+from brdf.inputs import InputWarning
 from brdf.merl import (
     MERL_SHAPE,
+    MERLTable,
     directions_from_half_diff,
     grid_directions,
     half_diff_angles,
@@ -18,9 +20,9 @@ from brdf.merl import (
     merl_indices,
     write_merl,
 )
-from brdf.samples import write_samples
+from brdf.samples import Samples, write_samples
 from scenes.gonio import eval_bsdf, measure_merl, measure_samples, resolve_bsdf, sample_pairs
-from scenes.sources import load_reflectance, load_table
+from scenes.sources import load_data, load_reflectance, load_table
 
 CONDUCTOR = {"type": "roughconductor", "material": "Au", "alpha": 0.2, "distribution": "ggx"}
 
@@ -196,6 +198,21 @@ def test_load_reflectance_sources(tmp_path):
         load_reflectance(str(tmp_path / "absent.binary"))
     with pytest.raises(InvalidParameterError, match="stride"):
         load_reflectance("chrome", stride=0)
+
+
+def test_load_data_keeps_a_whole_table_as_it_is(tmp_path):
+    name, table = load_data("white-diffuse")
+    assert name == "white-diffuse" and isinstance(table, MERLTable)
+    path = tmp_path / "white.binary"
+    write_merl(table, path)
+    _, read = load_data(str(path), bin_position="centre")  # the table's own position
+    assert isinstance(read, MERLTable)
+    assert np.array_equal(read.values, table.values, equal_nan=True)
+    _, strided = load_data(str(path), stride=4)
+    assert isinstance(strided, Samples) and len(strided) == 23 * 23 * 45
+    with pytest.warns(InputWarning, match="read as 'edge'"):
+        _, moved = load_data(str(path), bin_position="edge")
+    assert isinstance(moved, Samples) and moved.metadata["bin_position"] == "edge"
 
 
 def test_half_diff_angles_invert_directions_from_half_diff():
