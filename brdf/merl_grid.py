@@ -17,8 +17,8 @@ edges would be the same direction pair). phi_half is 0 for grid directions.
 
 from __future__ import annotations
 
-import functools
 import math
+import weakref
 
 import numpy as np
 
@@ -77,9 +77,26 @@ def directions_from_half_diff(
 
 def grid_directions(bin_position: str = "centre") -> tuple[np.ndarray, np.ndarray]:
     """wi, wo (90, 90, 180, 3) of every cell's direction pair (phi_half = 0); read-only
-    arrays, computed once per bin position."""
+    arrays, shared by every caller while any holds them (`_held`)."""
     check_bin_position(bin_position)
-    return _grid_directions(bin_position)
+    wi, wo = (_HELD.get((name, bin_position)) for name in ("wi", "wo"))
+    if wi is None or wo is None:
+        wi, wo = cell_directions(bin_position, slice(None))
+        for name, a in (("wi", wi), ("wo", wo)):
+            _held((name, bin_position), a)
+    return wi.reshape(*MERL_SHAPE, 3), wo.reshape(*MERL_SHAPE, 3)
+
+
+_HELD: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+"""The grid's shared read-only arrays, (name, bin position) -> the array that owns its
+memory, while anything holds them (or a view of them): computed again when nothing does,
+so that a process does not keep 80 MB of them for its life."""
+
+
+def _held(key: tuple, a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    _HELD[key] = a
+    return a
 
 
 _ROW = MERL_SHAPE[1] * MERL_SHAPE[2]
@@ -124,19 +141,6 @@ def cell_directions(bin_position: str, cells: slice | np.ndarray) -> tuple[np.nd
     return wi, wo
 
 
-@functools.lru_cache(maxsize=len(BIN_POSITIONS))
-def _grid_directions(bin_position: str) -> tuple[np.ndarray, np.ndarray]:
-    wi, wo = (a.reshape(*MERL_SHAPE, 3) for a in cell_directions(bin_position, slice(None)))
-    for a in (wi, wo):
-        a.setflags(write=False)
-    _COMPUTED[bin_position] = (wi, wo)
-    return wi, wo
-
-
-_COMPUTED: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-"""The grids `grid_directions` has computed (kept for the life of the process)."""
-
-
 def _views(a: object, shared: np.ndarray, shape: tuple[int, ...]) -> bool:
     """`a` is a read-only float64 C-order view of all of `shared`, of shape `shape`."""
     return (
@@ -154,7 +158,10 @@ def grid_position_of(wi: object, wo: object) -> str | None:
     (read-only views of `grid_directions`' arrays, as `MERLTable.to_samples` gives at
     stride 1), or None. Lets a fit reuse what it derived from the grid once, for every table
     of the same grid; copies and subsets are never recognised."""
-    for position, (grid_wi, grid_wo) in list(_COMPUTED.items()):
+    for position in BIN_POSITIONS:
+        grid_wi, grid_wo = (_HELD.get((name, position)) for name in ("wi", "wo"))
+        if grid_wi is None or grid_wo is None:
+            continue
         if _views(wi, grid_wi, (N_CELLS, 3)) and _views(wo, grid_wo, (N_CELLS, 3)):
             return position
     return None
@@ -215,15 +222,15 @@ def cell_weights() -> np.ndarray:
     return np.broadcast_to(w, MERL_SHAPE).copy()
 
 
-@functools.lru_cache(maxsize=1)
 def shared_cell_weights() -> np.ndarray:
-    """`cell_weights` as one read-only array computed once (what `MERLTable.to_samples`
-    gives at stride 1, so that fits can recognise it with `is_shared_cell_weights`)."""
-    weights = cell_weights()
-    weights.setflags(write=False)
-    return weights
+    """`cell_weights` as one read-only array shared while anything holds it (what
+    `MERLTable.to_samples` gives at stride 1, so that fits can recognise it with
+    `is_shared_cell_weights`)."""
+    weights = _HELD.get(("weights",))
+    return _held(("weights",), cell_weights()) if weights is None else weights
 
 
 def is_shared_cell_weights(weights: object) -> bool:
     """`weights` is a read-only view of all of `shared_cell_weights`, flattened in cell order."""
-    return _views(weights, shared_cell_weights(), (N_CELLS,))
+    shared = _HELD.get(("weights",))
+    return shared is not None and _views(weights, shared, (N_CELLS,))

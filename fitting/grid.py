@@ -65,8 +65,24 @@ class GridGeometry:
     _cache: dict = field(default_factory=dict, repr=False)
 
     def directions(self, rows: slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
-        """(wi, wo) (n, 3) of the fitted `rows`, gathered from the grid's directions."""
+        """(wi, wo) (n, 3) of the fitted `rows`, computed from their cells."""
         return cell_directions(self.bin_position, self.index[rows])
+
+    def every_directions(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+        """`directions` of every `step`-th row, read-only, kept (a fit's subsamples of the
+        grid's rows, the same for every table)."""
+        rows = slice(None, None, step)
+        return self._cached(
+            ("directions", step), lambda: tuple(map(_frozen, self.directions(rows)))
+        )
+
+    def every_features(self, form: SeparableForm, step: int) -> dict:
+        """`form.features` of every `step`-th row, read-only, kept."""
+
+        def compute():
+            return {k: _frozen(v) for k, v in form.features(*self.every_directions(step)).items()}
+
+        return self._cached(("features", form.model_name, step), compute)
 
     def __len__(self) -> int:
         return len(self.index)

@@ -93,18 +93,15 @@ def solver_arrays(problem: Problem, rows: FitRows, dtype, *, compress: bool = Tr
     loss no parameter can change. Rows of the full MERL grid (`rows.grid`) take what
     depends on the grid alone from its `fitting.grid.GridGeometry`.
     """
-    grid = rows.grid if rows.grid is not None and rows.weight is rows.grid.weight else None
-    if grid is not None and problem.projection:
-        return _grid_projection_arrays(problem, rows, grid, dtype, compress)
-    (wi, wo), values, weight = rows.directions(), rows.values, rows.weight
+    if rows.grid is not None and rows.step == 1 and problem.projection:
+        return _grid_projection_arrays(problem, rows, rows.grid, dtype, compress)
+    values, weight = rows.values, rows.weight
     n = len(values)
     total = float(weight.sum())
-    cos_i = wi[:, 2]
+    cos_i = rows.cos_i
     root_w = np.sqrt(weight / (3.0 * total))
     form = problem.form
-    features = {}
-    if form is not None:
-        features = grid.features(form) if grid is not None else form.features(wi, wo)
+    features = rows.features(form) if form is not None else {}
     if problem.projection:
         a = root_w * cos_i
         ya = a * values.T
@@ -125,7 +122,7 @@ def solver_arrays(problem: Problem, rows: FitRows, dtype, *, compress: bool = Tr
     if form is not None:
         arrays["features"] = features
     else:
-        arrays["wi"], arrays["wo"] = wi.T, wo.T
+        arrays["wi"], arrays["wo"] = (a.T for a in rows.directions())
     out = pad_rows(arrays, n, FEATURE_FILLS)
     if form is None:  # padding directions: straight up, so that any model stays finite
         out["wi"][2, n:] = 1.0
@@ -202,12 +199,14 @@ class FitRows:
     values: np.ndarray
     weight: np.ndarray
     grid: GridGeometry | None = None
-    """Set when the rows are the full MERL grid's fitted cells (`fitting.grid`): `weight` is
-    then its shared read-only array, `wi`, `wo` are None (`directions` gathers them), and
-    `values` is a view of `padded_values`."""
+    """Set when the rows are the full MERL grid's fitted cells (`fitting.grid`), or every
+    `step`-th of them: `wi`, `wo` are then None (the grid gives them), and for all of them
+    `weight` is the grid's shared read-only array and `values` a view of `padded_values`."""
     padded_values: np.ndarray | None = None
-    """Grid rows: the values channel-major (3, n_padded), zero on the padding rows
+    """All grid rows: the values channel-major (3, n_padded), zero on the padding rows
     (`GridGeometry.fitted_values`)."""
+    step: int = 1
+    """Grid rows: every `step`-th of the grid's fitted rows."""
 
     def __len__(self) -> int:
         return len(self.values)
@@ -216,17 +215,29 @@ class FitRows:
         """(wi, wo) of every `step`-th row."""
         rows = slice(None, None, step)
         if self.wi is None:
-            return self.grid.directions(rows)
+            step *= self.step
+            return self.grid.every_directions(step) if step > 1 else self.grid.directions()
         return self.wi[rows], self.wo[rows]
 
     @property
     def cos_i(self) -> np.ndarray:
-        return self.grid.cos_i if self.wi is None else self.wi[:, 2]
+        return self.grid.cos_i[:: self.step] if self.wi is None else self.wi[:, 2]
+
+    def features(self, form) -> dict:
+        """`form.features` of the rows (a subsample of the grid's: kept by the grid)."""
+        if self.wi is not None:
+            return form.features(self.wi, self.wo)
+        return (
+            self.grid.every_features(form, self.step) if self.step > 1 else self.grid.features(form)
+        )
 
     def every(self, step: int) -> FitRows:
         """A regular subsample: every `step`-th row."""
         sub = slice(None, None, step)
-        return FitRows(*self.directions(step), self.values[sub], self.weight[sub])
+        if self.wi is None:
+            return FitRows(None, None, self.values[sub], self.weight[sub], self.grid,
+                           step=self.step * step)  # fmt: skip
+        return FitRows(self.wi[sub], self.wo[sub], self.values[sub], self.weight[sub])
 
     @functools.cached_property
     def largest(self) -> float:

@@ -194,6 +194,25 @@ def test_cell_directions_are_the_grids_at_those_cells(bin_position):
         assert np.array_equal(got_wi, wi[cells]) and np.array_equal(got_wo, wo[cells])
 
 
+def test_grid_arrays_are_shared_while_held_and_freed_after(monkeypatch):
+    import gc
+    import weakref
+
+    import brdf.merl_grid
+    from brdf.merl_grid import is_shared_cell_weights, shared_cell_weights
+
+    monkeypatch.setattr(brdf.merl_grid, "_HELD", weakref.WeakValueDictionary())
+    wi, wo = grid_directions("edge")
+    assert np.shares_memory(grid_directions("edge")[0], wi)
+    weights = shared_cell_weights().reshape(-1)
+    assert is_shared_cell_weights(weights) and not is_shared_cell_weights(weights.copy())
+    owners = [weakref.ref(a.base) for a in (wi, wo, weights)]
+    del wi, wo, weights
+    gc.collect()
+    assert [ref() for ref in owners] == [None, None, None]
+    assert not brdf.merl_grid._HELD
+
+
 def test_grid_directions_bin_positions_differ_by_the_sqrt_mapping():
     wi_c, wo_c = grid_directions("centre")
     h = (wi_c + wo_c) / np.linalg.norm(wi_c + wo_c, axis=-1, keepdims=True)

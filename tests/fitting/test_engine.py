@@ -201,16 +201,19 @@ def test_fit_shared_grid_rows_equal_the_general_path(name, full_grid_table):
 def test_fit_of_a_table_is_that_of_its_samples_without_the_grids_directions(
     full_grid_table, monkeypatch
 ):
+    import weakref
+
     import brdf.merl_grid
     from fitting.prepare import fit_rows
 
     samples = full_grid_table.to_samples()
     expected = fit("phong", samples, restarts=0)
 
-    def no_grid(position):
-        raise AssertionError("the whole grid's directions were formed")
+    def no_grid(key, array):
+        raise AssertionError(f"a whole grid's array was formed: {key}")
 
-    monkeypatch.setattr(brdf.merl_grid, "_grid_directions", no_grid)
+    monkeypatch.setattr(brdf.merl_grid, "_HELD", weakref.WeakValueDictionary())  # none held
+    monkeypatch.setattr(brdf.merl_grid, "_held", no_grid)
     assert fit_rows(full_grid_table, None, 80.0, "x").grid is not None
     result = fit("phong", full_grid_table, restarts=0)
     assert result.params == expected.params and result.loss == expected.loss
