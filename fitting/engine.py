@@ -316,6 +316,7 @@ def fit_many(
         name, rows, metadata = _dataset_rows(*item, options)
         del item  # the data set is not held while its rows are fitted, nor the next one loaded
         release_free_memory()  # its pages (and what loading it freed) go back first
+        _prepare_grid(rows, models, options)
         for model in models:
             result = _fit_rows(model, rows, options, name, metadata, time.perf_counter())
             results.append(result)
@@ -324,6 +325,18 @@ def fit_many(
         del rows
         release_free_memory()
     return results
+
+
+def _prepare_grid(rows: FitRows, models: Sequence[BRDFModel], options: FitOptions) -> None:
+    """What the models' solvers take from the grid of grid rows (their merge bases, or
+    their rows' features), computed on first use before any of the solvers is loaded: the
+    largest temporaries of a catalog fit then do not add to the solvers' memory."""
+    if rows.grid is None or not options.compress:
+        return
+    for model in models:
+        problem = _stages(model, options)[0]
+        if problem.projection and problem.form.lobe is not None:
+            rows.grid.merge_basis(problem.form)
 
 
 def _dataset_rows(name, data, options: FitOptions) -> tuple[str, FitRows, dict]:

@@ -13,7 +13,7 @@ import pytest
 from brdf import MODELS
 from brdf.errors import FitError, InvalidParameterError, UnknownNameError
 from brdf.samples import Samples
-from fitting import SOLVERS, fit
+from fitting import SOLVERS, FitOptions, fit
 from fitting.separable import SEPARABLE_FORMS
 from fitting.transforms import model_transforms
 
@@ -377,6 +377,28 @@ def test_fit_many_holds_no_data_set_while_fitting_its_rows(full_grid_table):
     )
     assert [r.material for r in results] == ["first", "second"]
     assert freed == [True, True]  # each table was freed before its rows were fitted
+
+
+def test_fit_many_derives_from_the_grid_before_it_loads_a_solver(full_grid_table, monkeypatch):
+    import fitting.engine
+    import fitting.grid
+    from fitting import fit_many
+
+    fitting.grid.grid_geometry.cache_clear()  # the grid derived afresh in this fit
+    models = ["phong", "blinn-phong", "torrance-sparrow"]
+    seen = []
+    run = fitting.engine.run_compiled
+
+    def first_solve(kind, problem, a, b, x64):
+        if not seen:
+            grid = fitting.grid.grid_geometry("centre", 80.0)
+            seen.append(sorted(k[1] for k in grid._cache if k[0] == "merge"))
+        return run(kind, problem, a, b, x64)
+
+    monkeypatch.setattr(fitting.engine, "run_compiled", first_solve)
+    results = fit_many([("noisy", full_grid_table)], models, FitOptions(restarts=0))
+    assert [r.status for r in results] == ["converged"] * 3
+    assert seen == [sorted(models)]
 
 
 def test_grid_keeps_the_merge_basis_not_the_features_of_rows_that_merge(full_grid_table):
