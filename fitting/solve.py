@@ -20,6 +20,7 @@ from collections.abc import Mapping
 import jax
 import jax.flatten_util
 import jax.numpy as jnp
+import numpy as np
 import optimistix as optx
 
 from .metrics import error_measures, metric_residual
@@ -28,14 +29,24 @@ from .problem import Problem
 from .transforms import Transform, model_transforms
 
 
+@functools.cache
+def _outcome_codes() -> dict[int, str]:
+    """The outcomes `solve_outcome` names, by optimistix's integer result code (an item's
+    `_value`: comparing items builds JAX arrays, 0.4 ms a fit call)."""
+    results = optx.RESULTS
+    return {
+        int(results.successful._value): "successful",
+        int(results.max_steps_reached._value): "max_steps",
+        int(results.nonlinear_max_steps_reached._value): "max_steps",
+    }
+
+
 def solve_outcome(result) -> tuple[str, str]:
-    """("successful" | "max_steps" | "failed", the solver's reason) of an optimistix result."""
-    if bool(result == optx.RESULTS.successful):
-        return "successful", ""
-    if bool(result == optx.RESULTS.max_steps_reached) or bool(
-        result == optx.RESULTS.nonlinear_max_steps_reached
-    ):
-        return "max_steps", ""
+    """("successful" | "max_steps" | "failed", the solver's reason) of an optimistix result
+    (fetched to the host)."""
+    outcome = _outcome_codes().get(int(np.asarray(result._value)))
+    if outcome is not None:
+        return outcome, ""
     text = optx.RESULTS[result] or "solver failure"
     return "failed", text.strip().splitlines()[0]
 
