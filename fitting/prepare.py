@@ -266,18 +266,20 @@ def _grid_rows(position: str, values, cutoff_deg: float) -> FitRows | None:
     return FitRows(None, None, fitted, grid.weight, grid, padded)
 
 
+def _shared_grid_position(samples) -> str | None:
+    """The bin position of samples that are a whole MERL grid, as `MERLTable.to_samples`
+    gives at stride 1 (recognised by identity), or None."""
+    if not is_shared_cell_weights(samples.weights):
+        return None
+    return grid_position_of(samples.wi, samples.wo)
+
+
 def fit_rows(data, extra_weights, cutoff_deg: float, material: str) -> FitRows:
     """The rows of `data` (`Samples`, or a `MERLTable`: its cells at its recorded bin
     position) that a fit uses (`fitted_mask`), extra weights multiplied in."""
-    if isinstance(data, MERLTable):
-        rows = None
-        if extra_weights is None:
-            rows = _grid_rows(data.bin_position, data.values, cutoff_deg)
-        if rows is not None:
-            return rows
-        return fit_rows(data.to_samples(), extra_weights, cutoff_deg, material)
-    samples = data
-    n_total = len(samples.values)
+    table = data if isinstance(data, MERLTable) else None
+    values = data.values.reshape(-1, 3) if table is not None else data.values
+    n_total = len(values)
     if extra_weights is not None:
         extra_weights = np.asarray(extra_weights, dtype=np.float64)
         if extra_weights.shape != (n_total,) or not np.all(np.isfinite(extra_weights)):
@@ -287,11 +289,12 @@ def fit_rows(data, extra_weights, cutoff_deg: float, material: str) -> FitRows:
             )
         if np.any(extra_weights < 0):
             raise InvalidParameterError("weights must be >= 0")
-    position = grid_position_of(samples.wi, samples.wo)
-    if position is not None and extra_weights is None and is_shared_cell_weights(samples.weights):
-        rows = _grid_rows(position, samples.values, cutoff_deg)
+    else:  # the grid's own rows, where every fitted cell of the full grid is measured
+        position = table.bin_position if table is not None else _shared_grid_position(data)
+        rows = None if position is None else _grid_rows(position, values, cutoff_deg)
         if rows is not None:
             return rows
+    samples = table.to_samples() if table is not None else data
     mask = fitted_mask(samples, extra_weights, cutoff_deg)
     if not mask.any():
         raise FitError(
