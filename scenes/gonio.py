@@ -40,8 +40,7 @@ from ._mitsuba import load_mitsuba
 from .catalog import CATALOG, get_material
 
 STRATEGIES = ("uniform", "stratified")
-MEASURE_CHUNK = 1 << 18  # cells measured at once: 1.5M cells in six passes
-ROUND_CHUNK = 1 << 16  # measured cells given noise and rounded at once (bounds temporaries)
+MEASURE_CHUNK = 1 << 16  # cells measured, given noise and rounded at once (~12 MB of temporaries)
 
 
 MAX_BSDF_JSON_BYTES = 1024 * 1024
@@ -206,22 +205,25 @@ def _eval_loaded(loaded: object, wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
     mi = load_mitsuba()
     import drjit as dr
 
-    wi32 = np.ascontiguousarray(wi, dtype=np.float32)
-    wo32 = np.ascontiguousarray(wo, dtype=np.float32)
+    wi32 = np.asarray(wi, dtype=np.float32)
+    wo32 = np.asarray(wo, dtype=np.float32)
     above = (wi32[:, 2] > 0) & (wo32[:, 2] > 0)
     out = np.full((wi.shape[0], 3), np.nan)
     if not above.any():
         return out
-    a, b = wi32[above], wo32[above]
+    a, b = _jit_columns(wi32, above), _jit_columns(wo32, above)
     del wi32, wo32
     si = dr.zeros(mi.SurfaceInteraction3f)
-    si.wi = mi.Vector3f(b[:, 0], b[:, 1], b[:, 2])
+    si.wi = mi.Vector3f(*b)
     si.sh_frame = mi.Frame3f(mi.Vector3f(0.0, 0.0, 1.0))
     si.n = mi.Normal3f(0.0, 0.0, 1.0)
-    value = loaded.eval(mi.BSDFContext(), si, mi.Vector3f(a[:, 0], a[:, 1], a[:, 2]))
-    f = np.array(value, dtype=np.float64).T
+    value = loaded.eval(mi.BSDFContext(), si, mi.Vector3f(*a))
+    dr.eval(value)  # the three channels as they are: no kernel that packs them by the size
+    f = np.empty((len(a[2]), 3))
+    for channel in range(3):
+        f[:, channel] = value[channel].numpy()
     del value, si
-    f /= a[:, 2:3]
+    f /= a[2][:, None]
     bad = ~np.isfinite(f) | (f > MAX_REFLECTANCE)
     if bad.any():
         raise InvalidParameterError(
@@ -230,6 +232,22 @@ def _eval_loaded(loaded: object, wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
         )
     out[above] = f
     return out
+
+
+def _jit_columns(directions: np.ndarray, rows: np.ndarray) -> list[np.ndarray]:
+    """x, y, z of `directions[rows]` (float32) as contiguous arrays aligned to 64 bytes.
+
+    Dr.Jit reads such arrays in place and compiles its kernel for their alignment, so
+    arrays at whatever address numpy gives would make a new kernel (~30 ms) for most calls.
+    """
+    count = int(np.count_nonzero(rows))
+    stride = -(-count // 16) * 16  # whole 64-byte lines per column
+    buffer = np.empty(3 * stride + 16, dtype=np.float32)
+    start = (-buffer.ctypes.data % 64) // 4
+    columns = [buffer[start + k * stride : start + k * stride + count] for k in range(3)]
+    for k, column in enumerate(columns):
+        np.compress(rows, directions[:, k], out=column)
+    return columns
 
 
 def eval_bsdf(bsdf: object, wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
@@ -331,18 +349,16 @@ def measure_merl(
     noise_rng, missing_rng = _realism_generators(seed)
     ceiling = None if clamp is None else representable_ceiling(clamp)
     values = np.empty((N_CELLS, 3))
-    for start in range(0, N_CELLS, MEASURE_CHUNK):  # chunks bound the temporaries' memory
+    for start in range(0, N_CELLS, MEASURE_CHUNK):  # in order, so the noise is the whole's
         cells = slice(start, start + MEASURE_CHUNK)
-        measured = _eval_loaded(loaded, *cell_directions(bin_position, cells))
-        for first in range(0, len(measured), ROUND_CHUNK):  # rows in order: same noise
-            rows = slice(first, first + ROUND_CHUNK)
-            chunk = _noisy(measured[rows], noise, noise_rng)
-            if clamp is not None:
-                chunk = np.minimum(chunk, clamp)
-            chunk = representable(chunk)
-            if ceiling is not None:  # rounding to storable values must not exceed the clamp
-                chunk = np.minimum(chunk, ceiling)
-            values[start + first : start + first + len(chunk)] = chunk
+        chunk = _eval_loaded(loaded, *cell_directions(bin_position, cells))
+        chunk = _noisy(chunk, noise, noise_rng)
+        if clamp is not None:
+            chunk = np.minimum(chunk, clamp)
+        chunk = representable(chunk)
+        if ceiling is not None:  # rounding to storable values must not exceed the clamp
+            chunk = np.minimum(chunk, ceiling)
+        values[cells] = chunk
     _drop_missing(values, missing_fraction, missing_rng)  # the valid cells of the whole grid
     import drjit as dr
 

@@ -100,6 +100,24 @@ def test_eval_bsdf_reciprocal_cosine_convention():
     assert np.max(np.abs(wi[:, 2] / wo[:, 2] - 1)) > 0.5
 
 
+def test_eval_bsdf_compiles_one_kernel_for_any_count_and_address():
+    """Dr.Jit compiles a kernel per alignment and size literal it sees; the measurement's
+    chunks (every count of cells above the horizon, numpy's addresses) must share one."""
+    import drjit as dr
+
+    wi, wo = random_pairs(900, seed=5)
+    dr.set_flag(dr.JitFlag.KernelHistory, True)
+    try:
+        dr.kernel_history()  # empties it
+        for count in (900, 641, 333, 899):
+            assert np.all(np.isfinite(eval_bsdf(CONDUCTOR, wi[:count], wo[:count])))
+        kernels = [k for k in dr.kernel_history() if k["type"] == dr.KernelType.JIT]
+    finally:
+        dr.set_flag(dr.JitFlag.KernelHistory, False)
+    assert [k["size"] for k in kernels] == [900, 641, 333, 899]
+    assert len({k["hash"] for k in kernels}) == 1
+
+
 def test_eval_bsdf_accepts_every_spec_form(tmp_path):
     wi, wo = random_pairs(100, seed=2)
     path = tmp_path / "gold.json"
