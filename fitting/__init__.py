@@ -24,6 +24,7 @@ _EXPORTS = {
     "fit_many": "engine",
     "as_samples": "engine",
     "fitted_mask": "prepare",
+    "fit_rows": "prepare",
     "enable_compilation_cache": "cache",
     "read_params": "tables",
     "write_tables": "tables",

@@ -50,16 +50,36 @@ def metric_residual(
 ) -> jnp.ndarray:
     """Residual (3, N) of `metric` for channel-major `measured` and `fitted` (3, N);
     `root_w` (N,) is sqrt(w) / sqrt(3 sum w) (0 on padding)."""
+    target = metric_target(metric, measured, cos_i)
+    return residual_from_target(metric, target, fitted, cos_i, root_w)
+
+
+def metric_target(metric: str, measured: jnp.ndarray, cos_i: jnp.ndarray) -> jnp.ndarray:
+    """The measured side (3, N) of `metric`'s residual, which depends on no fit: computed
+    once where many fits of the same data are scored (see `residual_from_target`)."""
     import jax.numpy as jnp
 
-    c = cos_i
-    rw = root_w
     if metric == "ngan":
-        return rw * (measured - fitted) * c
+        return measured
     if metric == "log":
-        return rw * (jnp.log1p(jnp.maximum(measured * c, 0.0)) - jnp.log1p(fitted * c))
+        return jnp.log1p(jnp.maximum(measured * cos_i, 0.0))
     if metric == "cbrt":
-        return rw * (jnp.cbrt(measured * c + CBRT_EPS) - jnp.cbrt(fitted * c + CBRT_EPS))
+        return jnp.cbrt(measured * cos_i + CBRT_EPS)
+    raise UnknownNameError(f"unknown metric {metric!r} (choose from {', '.join(METRICS)})")
+
+
+def residual_from_target(
+    metric: str, target: jnp.ndarray, fitted: jnp.ndarray, cos_i: jnp.ndarray, root_w: jnp.ndarray
+) -> jnp.ndarray:
+    """`metric_residual` from the measured side `metric_target` gives (the same arithmetic)."""
+    import jax.numpy as jnp
+
+    if metric == "ngan":
+        return root_w * (target - fitted) * cos_i
+    if metric == "log":
+        return root_w * (target - jnp.log1p(fitted * cos_i))
+    if metric == "cbrt":
+        return root_w * (target - jnp.cbrt(fitted * cos_i + CBRT_EPS))
     raise UnknownNameError(f"unknown metric {metric!r} (choose from {', '.join(METRICS)})")
 
 

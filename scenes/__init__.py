@@ -42,7 +42,7 @@ _SOURCES: dict[str, tuple[str, ...]] = {
     "render": ("Reference", "render", "resolve_reference", "table_reference"),
     "scene_defs": ("DEFAULT_SCENE", "SCENES", "SceneSpec", "get_scene", "parse_scene_list"),
     "settings": ("RenderSettings", "check_resolution", "check_spp"),
-    "sources": ("load_data", "load_reflectance", "load_table", "synthesize"),
+    "sources": ("fit_data", "load_data", "load_reflectance", "load_table", "synthesize"),
     "substitution": ("Substitution", "measure_substitution"),
     "usage": ("SceneUsage", "compute_usage", "load_usage", "read_usage", "write_usage"),
 }
@@ -85,6 +85,7 @@ __all__ = [
     "error_map",
     "errors_markdown",
     "eval_bsdf",
+    "fit_data",
     "get_material",
     "get_scene",
     "image_errors",

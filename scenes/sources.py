@@ -103,10 +103,15 @@ def load_data(
                               {**kept.metadata, "stride": int(stride)})  # fmt: skip
         return str(samples.metadata.get("material", "unknown")), samples
     table = load_table(spec, bin_position=bin_position, seed=seed)
-    name = str(table.metadata.get("material", "unknown"))
+    return str(table.metadata.get("material", "unknown")), fit_data(table, bin_position, stride)
+
+
+def fit_data(table: MERLTable, bin_position: str | None, stride: int) -> MERLTable | Samples:
+    """What a fit of `table` takes: the table itself at stride 1 and its own bin position
+    (no array of its cells' directions is formed), else `MERLTable.to_samples`."""
     if stride == 1 and bin_position in (None, table.bin_position):
-        return name, table
-    return name, table.to_samples(bin_position=bin_position, stride=stride)
+        return table
+    return table.to_samples(bin_position=bin_position, stride=stride)
 
 
 def synthesize(

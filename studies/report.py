@@ -41,10 +41,11 @@ from brdf.checks import check_stride
 from brdf.errors import InvalidParameterError
 from brdf.outputs import json_number, prepare_output_dir, safe_file_name, write_text_atomic
 from brdf.registry import DEFAULT_MODELS, get_model
-from fitting import FitOptions, fit, write_tables
+from fitting import FitOptions, fit_many, write_tables
 from fitting.tables import params_rows
 from scenes import (
     RenderSettings,
+    fit_data,
     image_errors,
     load_table,
     parse_scene_list,
@@ -192,15 +193,15 @@ def _report_material(spec: str, plan: ReportPlan, out: Path, bar, drawer) -> Cal
     def synthesis() -> None:
         table = load_table(spec, bin_position=plan.bin_position, seed=plan.settings.seed)
         data["table"] = table
-        data["samples"] = table.to_samples(bin_position=plan.bin_position, stride=plan.stride)
+        data["fitted"] = fit_data(table, plan.bin_position, plan.stride)
         data["reference"] = (
             table_reference(table, source=spec) if spec.lower().endswith(".binary") else spec
         )
 
     def fitting() -> None:
-        samples = loss_samples(data["samples"], grazing_cutoff_deg=plan.options.grazing_cutoff_deg)
-        for model in plan.models:
-            result = fit(model, data["samples"], plan.options, material=name)
+        cutoff_deg = plan.options.grazing_cutoff_deg
+        samples = loss_samples(data["fitted"], grazing_cutoff_deg=cutoff_deg, material=name)
+        for result in fit_many([(name, data["fitted"])], plan.models, plan.options):
             fits.append(result)
             losses[result.model] = metric_losses(result.model, result.params, samples)
 

@@ -14,8 +14,14 @@ from pathlib import Path
 import numpy as np
 
 from brdf.registry import MODELS, get_model
-from fitting import fitted_mask
-from fitting.metrics import DEFAULT_GRAZING_CUTOFF_DEG, METRICS, check_metric, metric_residual
+from fitting import fit_rows
+from fitting.metrics import (
+    DEFAULT_GRAZING_CUTOFF_DEG,
+    METRICS,
+    check_metric,
+    metric_target,
+    residual_from_target,
+)
 from scenes.settings import RenderSettings
 
 DEFAULT_MATERIALS: tuple[str, ...] = (
@@ -116,60 +122,84 @@ def _jitted_eval(model):
     return jax.jit(model.eval)
 
 
-@functools.cache
-def _jitted_losses(metrics: tuple[str, ...]):
-    """measured, fitted (3, N), cos_i, root_w (N,) -> the loss under each metric."""
-    import jax
-    import jax.numpy as jnp
-
-    def losses(measured, fitted, cos_i, root_w):
-        return jnp.stack([
-            jnp.sum(metric_residual(m, measured, fitted, cos_i, root_w) ** 2) for m in metrics
-        ])  # fmt: skip
-
-    return jax.jit(losses)
-
-
 @dataclass(frozen=True)
 class LossSamples:
-    """The fitted samples of one data set as every metric reads them (`fitting.fitted_mask`):
-    directions (n, 3), measured f_r (3, n), cos(theta_i) and root weights
-    sqrt(w) / sqrt(3 sum w) (n,). Built once per data set by `loss_samples`."""
+    """The fitted samples of one data set as every metric reads them (`fitting.fit_rows`):
+    directions (n, 3), measured f_r (3, n), cos(theta_i), root weights sqrt(w) / sqrt(3 sum w)
+    (n,) and each metric's measured side (`fitting.metrics.metric_target`, (3, n)). Built once
+    per data set by `loss_samples`, for all the fits scored on it."""
 
     wi: np.ndarray
     wo: np.ndarray
     measured: np.ndarray
     cos_i: np.ndarray
     root_w: np.ndarray
+    targets: Mapping[str, np.ndarray]
 
 
-def loss_samples(samples, *, grazing_cutoff_deg: float = DEFAULT_GRAZING_CUTOFF_DEG) -> LossSamples:
-    mask = fitted_mask(samples, cutoff_deg=grazing_cutoff_deg)
-    wi, wo = np.asarray(samples.wi)[mask], np.asarray(samples.wo)[mask]
-    weight = np.asarray(samples.weights)[mask]
-    root_w = np.sqrt(weight) / math.sqrt(3.0 * weight.sum()) if weight.size else weight
-    measured = np.ascontiguousarray(np.asarray(samples.values)[mask].T)
-    return LossSamples(wi, wo, measured, np.ascontiguousarray(wi[:, 2]), root_w)
+def loss_samples(
+    data, *, grazing_cutoff_deg: float = DEFAULT_GRAZING_CUTOFF_DEG, material: str = "data"
+) -> LossSamples:
+    """The `LossSamples` of `data` (`Samples`, or a `MERLTable` as a fit takes it): the rows
+    `fitting.fit_rows` selects, in its order (`material` names the data in its errors)."""
+    import jax
+
+    rows = fit_rows(data, None, grazing_cutoff_deg, material)
+    wi, wo = rows.directions()
+    root_w = np.sqrt(rows.weight) / math.sqrt(3.0 * rows.weight.sum())
+    measured = np.ascontiguousarray(rows.values.T)
+    cos_i = np.ascontiguousarray(wi[:, 2])
+    with jax.enable_x64(True):
+        computed = _jitted_targets()(measured, cos_i)
+        targets = {m: np.asarray(t) for m, t in zip(METRICS, computed, strict=True)}
+    return LossSamples(wi, wo, measured, cos_i, root_w, targets)
 
 
 def metric_losses(
     model, params: Mapping[str, object], data: LossSamples, *, metrics: Sequence[str] = METRICS
 ) -> dict[str, float]:
     """Loss of `model` at `params` on `data` (`loss_samples`) under each metric (see
-    `fitting.metrics`).
+    `fitting.metrics`), in one compiled call.
 
     loss = sum over fitted samples and channels of r^2, r the metric's residual with root
     weights sqrt(w) / sqrt(3 sum w): the value `fit` minimises and reports for its metric.
     """
     import jax
+    import jax.numpy as jnp
 
     metrics = tuple(check_metric(m) for m in metrics)
-    fitted = evaluate_model(model, params, data.wi, data.wo)
+    model = get_model(model)
     with jax.enable_x64(True):
-        values = _jitted_losses(metrics)(
-            data.measured, np.ascontiguousarray(fitted.T), data.cos_i, data.root_w
+        p = {k: jnp.asarray(np.asarray(v, dtype=np.float64)) for k, v in params.items()}
+        targets = [data.targets[m] for m in metrics]
+        values = _jitted_losses(model, metrics)(
+            p, data.wi, data.wo, targets, data.cos_i, data.root_w
         )
-    return {m: float(v) for m, v in zip(metrics, np.asarray(values), strict=True)}
+        return {m: float(v) for m, v in zip(metrics, np.asarray(values), strict=True)}
+
+
+@functools.cache
+def _jitted_targets():
+    import jax
+
+    return jax.jit(lambda measured, cos_i: [metric_target(m, measured, cos_i) for m in METRICS])
+
+
+@functools.cache
+def _jitted_losses(model, metrics: tuple[str, ...]):
+    """params, wi, wo (N, 3), each metric's target (3, N), cos_i, root_w (N,) -> the loss of
+    `model` under each metric."""
+    import jax
+    import jax.numpy as jnp
+
+    def losses(params, wi, wo, targets, cos_i, root_w):
+        fitted = model.eval(params, wi, wo).T
+        return jnp.stack([
+            jnp.sum(residual_from_target(m, t, fitted, cos_i, root_w) ** 2)
+            for m, t in zip(metrics, targets, strict=True)
+        ])  # fmt: skip
+
+    return jax.jit(losses)
 
 
 def best_model(fits: Sequence) -> str | None:

@@ -187,3 +187,24 @@ def test_summary_takes_a_model_per_family_and_names_the_best_engine_model():
     text = summary_text([classic], metric="ngan", scenes=[])
     assert "near-mirror (chrome): take torrance-sparrow (relative error 20.0%)" in text
     assert "No engine model was fitted: add --models ggx,gltf" in text
+
+
+def test_loss_samples_of_a_whole_table_are_its_samples_rows():
+    """A whole table is scored on the grid's rows (no array of every cell's directions), the
+    same rows, in the same order, as its samples give; the losses agree with the fit's."""
+    import numpy as np
+
+    from fitting import FitOptions, fit
+    from scenes import load_table
+    from studies.report_model import loss_samples, metric_losses
+
+    table = load_table("white-diffuse")
+    of_table, of_samples = loss_samples(table), loss_samples(table.to_samples())
+    for name in ("wi", "wo", "measured", "cos_i", "root_w"):
+        assert np.array_equal(getattr(of_table, name), getattr(of_samples, name)), name
+    assert of_table.targets.keys() == of_samples.targets.keys() == {"ngan", "log", "cbrt"}
+    result = fit("lambert", table, FitOptions(restarts=0))
+    losses = metric_losses("lambert", result.params, of_table)
+    assert losses == metric_losses("lambert", result.params, of_samples)
+    assert losses["ngan"] == pytest.approx(result.loss, rel=1e-9)
+    assert 0 < losses["log"] and 0 < losses["cbrt"]
