@@ -15,6 +15,7 @@ import sys
 import warnings
 
 from brdf.errors import BRDFError
+from brdf.heap import use_one_arena
 
 COMMANDS = (
     "models",
@@ -78,6 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    use_one_arena()  # before any library starts a thread (see `brdf.heap`)
     parser = build_parser()
     command = "brdf-fit"
     try:

@@ -20,9 +20,6 @@ paths are turned into data by the caller (`scenes.load_reflectance`).
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
-import functools
 import math
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -32,6 +29,7 @@ import numpy as np
 
 from brdf import BRDFModel, MERLTable, Samples, get_model
 from brdf.errors import InvalidParameterError
+from brdf.heap import release_free_memory
 
 from .active_set import search
 from .metrics import is_linear
@@ -343,21 +341,3 @@ def _dataset_rows(name, data, options: FitOptions) -> tuple[str, FitRows, dict]:
     """(name, fitted rows, metadata) of one data set of `fit_many` (rows shared by the models)."""
     metadata = _metadata(data)
     return name, fit_rows(data, None, options.grazing_cutoff_deg, name), metadata
-
-
-@functools.cache
-def _malloc_trim():
-    try:
-        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
-    except (OSError, AttributeError):  # not glibc: nothing to do
-        return None
-
-
-def release_free_memory() -> None:
-    """Hand the heap's free pages back to the system (glibc `malloc_trim`; a no-op
-    elsewhere). Between data sets of `fit_many`: the arrays of a fit are freed, but glibc
-    keeps their pages in its arenas, and a run over many full tables would otherwise grow
-    by 100-200 MB of free memory."""
-    trim = _malloc_trim()
-    if trim is not None:
-        trim(0)
