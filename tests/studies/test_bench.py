@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import jax
 import jax.numpy as jnp
@@ -75,7 +76,15 @@ def test_baseline_fit_recovers_the_synthesised_material(coarse_samples):
 
 
 def test_measure_peak_sees_an_allocation():
-    result, peak = measure_peak(lambda: float(np.ones(40 * 2**20 // 8).sum()))
+    """The sampler runs while the call waits (as a fit does, in XLA or Mitsuba); an array
+    filled and summed while the caller holds the GIL throughout could be missed."""
+
+    def held() -> float:
+        values = np.ones(40 * 2**20 // 8)
+        time.sleep(0.05)  # the sampler thread's turn (every 2 ms)
+        return float(values.sum())
+
+    result, peak = measure_peak(held)
     assert result == 40 * 2**20 // 8
     assert peak > 20
 
