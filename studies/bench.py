@@ -21,6 +21,7 @@ from /proc/self/statm; it counts numpy and XLA buffers alike).
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import statistics
@@ -35,6 +36,7 @@ import numpy as np
 
 from brdf import get_model
 from brdf.errors import InvalidParameterError
+from brdf.heap import release_free_memory
 from brdf.merl import MERL_SHAPE, MERLTable, grid_directions, read_merl, representable, write_merl
 from fitting import FitOptions, fit
 
@@ -143,8 +145,12 @@ def measure_peak(fn: Callable[[], object], *, interval_s: float = 0.002) -> tupl
     """(fn(), peak resident memory above the resident size before the call, in MiB).
 
     Linux: /proc/self/statm sampled every `interval_s` in a thread. Elsewhere: the growth of
-    ru_maxrss (a lower bound, 0 when the process peaked before).
+    ru_maxrss (a lower bound, 0 when the process peaked before). Garbage is collected and the
+    heap's free pages handed back first: what the call allocates from memory that is already
+    resident (a free chunk glibc kept) would not show as growth.
     """
+    gc.collect()
+    release_free_memory()
     if not os.path.exists("/proc/self/statm"):
         import resource
 

@@ -76,8 +76,9 @@ def test_baseline_fit_recovers_the_synthesised_material(coarse_samples):
 
 
 def test_measure_peak_sees_an_allocation():
-    """The sampler runs while the call waits (as a fit does, in XLA or Mitsuba); an array
-    filled and summed while the caller holds the GIL throughout could be missed."""
+    """A 40 MiB array held while the call waits (as a fit does, in XLA or Mitsuba) shows as
+    growth, also in a process whose heap keeps free memory resident (`measure_peak` trims
+    it first: served from there, the array's pages were resident before the call)."""
 
     def held() -> float:
         values = np.ones(40 * 2**20 // 8)
