@@ -125,13 +125,12 @@ def _jitted_eval(model):
 @dataclass(frozen=True)
 class LossSamples:
     """The fitted samples of one data set as every metric reads them (`fitting.fit_rows`):
-    directions (n, 3), measured f_r (3, n), cos(theta_i), root weights sqrt(w) / sqrt(3 sum w)
-    (n,) and each metric's measured side (`fitting.metrics.metric_target`, (3, n)). Built once
-    per data set by `loss_samples`, for all the fits scored on it."""
+    directions (n, 3), cos(theta_i), root weights sqrt(w) / sqrt(3 sum w) (n,) and each
+    metric's measured side (`fitting.metrics.metric_target`, (3, n); ngan's is the measured
+    f_r). Built once per data set by `loss_samples`, for all the fits scored on it."""
 
     wi: np.ndarray
     wo: np.ndarray
-    measured: np.ndarray
     cos_i: np.ndarray
     root_w: np.ndarray
     targets: Mapping[str, np.ndarray]
@@ -152,7 +151,7 @@ def loss_samples(
     with jax.enable_x64(True):
         computed = _jitted_targets()(measured, cos_i)
         targets = {m: np.asarray(t) for m, t in zip(METRICS, computed, strict=True)}
-    return LossSamples(wi, wo, measured, cos_i, root_w, targets)
+    return LossSamples(wi, wo, cos_i, root_w, targets)
 
 
 def metric_losses(

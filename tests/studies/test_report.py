@@ -200,9 +200,11 @@ def test_loss_samples_of_a_whole_table_are_its_samples_rows():
 
     table = load_table("white-diffuse")
     of_table, of_samples = loss_samples(table), loss_samples(table.to_samples())
-    for name in ("wi", "wo", "measured", "cos_i", "root_w"):
+    for name in ("wi", "wo", "cos_i", "root_w"):
         assert np.array_equal(getattr(of_table, name), getattr(of_samples, name)), name
     assert of_table.targets.keys() == of_samples.targets.keys() == {"ngan", "log", "cbrt"}
+    for metric, target in of_table.targets.items():
+        assert np.array_equal(target, of_samples.targets[metric]), metric
     result = fit("lambert", table, FitOptions(restarts=0))
     losses = metric_losses("lambert", result.params, of_table)
     assert losses == metric_losses("lambert", result.params, of_samples)
