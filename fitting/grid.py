@@ -22,7 +22,14 @@ import numpy as np
 from brdf.merl_grid import N_CELLS, cell_directions, shared_cell_weights
 
 from .merge import MergeBasis, group_rows, merge_basis
-from .prepare import FEATURE_FILLS, aligned_empty, fitted_rows_mask, padded_length
+from .prepare import (
+    FEATURE_FILLS,
+    aligned_empty,
+    fitted_rows_mask,
+    padded,
+    padded_empty,
+    padded_length,
+)
 from .separable import SeparableForm
 
 FEATURE_CHUNK = 1 << 17
@@ -32,21 +39,6 @@ FEATURE_CHUNK = 1 << 17
 def _frozen(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
     return a
-
-
-def _padded_empty(shape: tuple, n: int, dtype, fill=None) -> np.ndarray:
-    """An aligned array (read by JAX in place) of `shape`, its last axis filled from `n` on
-    with `fill` (default 0/False)."""
-    out = aligned_empty(shape, dtype)
-    out[..., n:] = (False if out.dtype == bool else 0.0) if fill is None else fill
-    return out
-
-
-def padded(a: np.ndarray, length: int, fill=None) -> np.ndarray:
-    """`a` (..., n) padded along its last axis to `length` with `fill` (default 0/False)."""
-    out = _padded_empty((*a.shape[:-1], length), a.shape[-1], a.dtype, fill)
-    out[..., : a.shape[-1]] = a
-    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,6 +76,26 @@ class GridGeometry:
 
         return self._cached(("features", form.model_name, step), compute)
 
+    def every_solver_columns(self, form: SeparableForm, step: int) -> dict:
+        """What `fitting.prepare.solver_arrays` takes from the grid alone for every `step`-th
+        row under variable projection (unmerged), padded to `padded_length`, read-only,
+        kept: "s2" = a = sqrt(w / (3 sum w)) cos(theta_i) (sum over those rows), "b1" =
+        a / pi and the form's "features"."""
+
+        def compute():
+            weight, cos_i = self.weight[::step], self.cos_i[::step]
+            n = len(weight)
+            length = padded_length(n)
+            a = padded(np.sqrt(weight / (3.0 * float(weight.sum()))) * cos_i, length)
+            features = {
+                k: padded(v, length, FEATURE_FILLS.get(k))
+                for k, v in self.every_features(form, step).items()
+            }
+            return {"s2": _frozen(a), "b1": _frozen(padded(a[:n] / np.pi, length)),
+                    "features": {k: _frozen(v) for k, v in features.items()}}  # fmt: skip
+
+        return self._cached(("columns", form.model_name, step), compute)
+
     def __len__(self) -> int:
         return len(self.index)
 
@@ -101,6 +113,10 @@ class GridGeometry:
 
         return self._cached("a", compute)
 
+    def a_dot_a(self) -> float:
+        """sum a^2 over the rows (`a_padded`)."""
+        return self._cached("a_dot_a", lambda: float(np.dot(self.a_padded(), self.a_padded())))
+
     def b1_padded(self) -> np.ndarray:
         """(n_padded,) kd's basis a / pi, zero on padding rows."""
 
@@ -115,7 +131,7 @@ class GridGeometry:
         """The fitted cells' values of a table's `values` (N_CELLS, 3), channel-major
         (3, n_padded), zero on the padding rows (aligned: the solver reads them in place)."""
         n = len(self)
-        out = _padded_empty((3, self.n_padded), n, np.float64)
+        out = padded_empty((3, self.n_padded), n, np.float64)
         for c in range(3):
             np.take(values[:, c], self.index, out=out[c, :n], mode="clip")  # unbuffered
         return out
@@ -128,7 +144,7 @@ class GridGeometry:
             for k, v in form.features(*self.directions(rows)).items():
                 if k not in out:
                     shape = (*v.shape[:-1], self.n_padded)
-                    out[k] = _padded_empty(shape, n, v.dtype, FEATURE_FILLS.get(k))
+                    out[k] = padded_empty(shape, n, v.dtype, FEATURE_FILLS.get(k))
                 out[k][..., rows] = v
         return {k: _frozen(v) for k, v in out.items()}
 

@@ -36,24 +36,37 @@ def _power_moments(n, data: dict, order: int) -> jnp.ndarray:
     L = log x, in one pass over the rows (`row_sums`)."""
     log_x, s2 = data["features"]["log_x"], data["s2"]
     e = jnp.where(data["features"]["positive"], s2 * jnp.exp(n * log_x), 0.0)
-    weights = [e]
-    for _ in range(order):
-        weights.append(weights[-1] * log_x)
-    terms = []
-    for w in weights:
-        if "ya" in data:
+    if "ya" in data:
+        weights = [e]
+        for _ in range(order):
+            weights.append(weights[-1] * log_x)
+        terms = []
+        for w in weights:
             terms += [w * data["b1"], *(w * ya_c for ya_c in data["ya"]), w * e]
-        else:  # (w s2) y_c: a product that depends on n, so that XLA does not hold a y
-            terms += [w * data["b1"], *((w * s2) * y_c for y_c in data["y"]), w * e]
-    return jnp.stack(row_sums(tuple(terms))).reshape(order + 1, 5)
+        return jnp.stack(row_sums(tuple(terms))).reshape(order + 1, 5)
+    # Rows that keep the values y have b1 = s2 / pi (`fitting.prepare`): with q = e s2,
+    # e b1 = q / pi and e ya_c = q y_c, products that depend on n (XLA holds no a y), and
+    # the pass takes a sixth fewer operations.
+    q, square = [e * s2], [e * e]
+    for _ in range(order):
+        q.append(q[-1] * log_x)
+        square.append(square[-1] * log_x)
+    terms = []
+    for q_k, square_k in zip(q, square, strict=True):
+        terms += [q_k, *(q_k * y_c for y_c in data["y"]), square_k]
+    moments = jnp.stack(row_sums(tuple(terms))).reshape(order + 1, 5)
+    return moments.at[:, 0].divide(jnp.pi)
 
 
 def two_column_loss(data: dict):
     """(S -> L, S -> (kd, ks)): the projected loss and the closed-form coefficients of the
     sums S = (b1.b2, b2.b2, ya_c.b2) of a lobe column b2."""
     b1 = data["b1"]
-    g11, *h1 = row_sums((b1 * b1, *(b1 * weighted_values(data, c) for c in range(3))))
-    h1 = jnp.stack(h1)
+    if "h1" in data:  # summed once for the rows (`fitting.prepare.FitRows.lambert_sums`)
+        g11, h1 = data["g11"], data["h1"]
+    else:
+        g11, *h1 = row_sums((b1 * b1, *(b1 * weighted_values(data, c) for c in range(3))))
+        h1 = jnp.stack(h1)
     constant = data["energy"]  # sum ya^2 + the merged rows' constant (see `merge_values`)
 
     def coefficients(s):

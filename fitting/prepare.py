@@ -93,8 +93,11 @@ def solver_arrays(problem: Problem, rows: FitRows, dtype, *, compress: bool = Tr
     loss no parameter can change. Rows of the full MERL grid (`rows.grid`) take what
     depends on the grid alone from its `fitting.grid.GridGeometry`.
     """
-    if rows.grid is not None and rows.step == 1 and problem.projection:
-        return _grid_projection_arrays(problem, rows, rows.grid, dtype, compress)
+    if rows.grid is not None and problem.projection:
+        if rows.step == 1:
+            return _grid_projection_arrays(problem, rows, rows.grid, dtype, compress)
+        if not compress and problem.form.lobe is not None:
+            return _grid_subsample_arrays(problem, rows, rows.grid, dtype)
     values, weight = rows.values, rows.weight
     n = len(values)
     total = float(weight.sum())
@@ -146,12 +149,29 @@ def _grid_projection_arrays(problem: Problem, rows: FitRows, grid, dtype, compre
     features = grid.padded_features(form) if form.lobe is not None else {}
     a_pad = grid.a_padded()
     arrays = {"b1": grid.b1_padded(), "s2": a_pad, "features": features,
-              "energy": np.asarray(energy)}  # fmt: skip
+              "energy": np.asarray(energy), **rows.lambert_sums()}  # fmt: skip
     if form.power_scale is not None:
         arrays["y"] = rows.padded_values
     else:
         arrays["ya"] = aligned_empty(rows.padded_values.shape)
         np.multiply(a_pad, rows.padded_values, out=arrays["ya"])
+    return cast_arrays(arrays, dtype)
+
+
+def _grid_subsample_arrays(problem: Problem, rows: FitRows, grid, dtype) -> dict:
+    """`solver_arrays` under variable projection, unmerged, for every `rows.step`-th row of
+    the full grid: a, b1 and the features come from `grid` (kept there); only the values
+    are gathered ("y" for a power lobe, as in `_grid_projection_arrays`, else "ya")."""
+    form = problem.form
+    columns = grid.every_solver_columns(form, rows.step)
+    a = columns["s2"]
+    n = len(rows)
+    ya = a[:n] * rows.values.T
+    arrays = {**columns, "energy": np.asarray(float(np.sum(ya * ya)))}
+    if form.power_scale is not None:
+        arrays["y"] = padded(rows.values.T, len(a))
+    else:
+        arrays["ya"] = padded(ya, len(a))
     return cast_arrays(arrays, dtype)
 
 
@@ -176,6 +196,21 @@ def aligned(a: np.ndarray) -> np.ndarray:
         return a
     out = aligned_empty(a.shape, a.dtype)
     out[...] = a
+    return out
+
+
+def padded_empty(shape: tuple, n: int, dtype, fill=None) -> np.ndarray:
+    """An aligned array (read by JAX in place) of `shape`, its last axis filled from `n` on
+    with `fill` (default 0/False)."""
+    out = aligned_empty(shape, dtype)
+    out[..., n:] = (False if out.dtype == bool else 0.0) if fill is None else fill
+    return out
+
+
+def padded(a: np.ndarray, length: int, fill=None) -> np.ndarray:
+    """`a` (..., n) padded along its last axis to `length` with `fill` (default 0/False)."""
+    out = padded_empty((*a.shape[:-1], length), a.shape[-1], a.dtype, fill)
+    out[..., : a.shape[-1]] = a
     return out
 
 
@@ -248,9 +283,29 @@ class FitRows:
 
     @functools.cached_property
     def energy(self) -> float:
-        """The ngan loss of a zero fit: sum w (y cos_i)^2 / (3 sum w)."""
+        """The ngan loss of a zero fit: sum w (y cos_i)^2 / (3 sum w) = sum (a y)^2."""
+        if self.padded_values is not None and self.step == 1:
+            return self._grid_sums[0]
         total = np.einsum("i,ij,ij->", self.weight * self.cos_i**2, self.values, self.values)
         return float(total / (3.0 * self.weight.sum()))
+
+    def lambert_sums(self) -> dict:
+        """Full-grid rows: the sums of kd's column b1 = a / pi with itself ("g11") and with
+        the targets a y ("h1", per channel), as `fitting.lobe_sums.two_column_loss` takes them."""
+        return {"g11": np.asarray(self.grid.a_dot_a() / np.pi**2), "h1": self._grid_sums[1] / np.pi}
+
+    @functools.cached_property
+    def _grid_sums(self) -> tuple[float, np.ndarray]:
+        """Full-grid rows: (sum (a y)^2, sum a (a y_c) per channel), one channel at a time
+        from the channel-major padded values (zero on the padding rows)."""
+        a = self.grid.a_padded()
+        ya = np.empty_like(a)
+        energy, sums = 0.0, np.empty(3)
+        for c, y in enumerate(self.padded_values):
+            np.multiply(a, y, out=ya)
+            energy += float(np.dot(ya, ya))
+            sums[c] = np.dot(a, ya)
+        return energy, sums
 
 
 def _grid_rows(position: str, values, cutoff_deg: float) -> FitRows | None:

@@ -408,3 +408,41 @@ def test_grid_keeps_the_merge_basis_not_the_features_of_rows_that_merge(full_gri
     for name, merges in (("blinn-phong", True), ("torrance-sparrow", True), ("phong", False)):
         assert (grid.merge_basis(SEPARABLE_FORMS[name]) is not None) == merges
         assert (("features", name) in grid._cache) == (not merges)
+
+
+@pytest.mark.parametrize("name", ["phong", "ggx"])
+def test_grid_subsample_arrays_equal_the_general_path(name, full_grid_table):
+    """Every k-th row of the full grid: the solver's arrays from the grid's kept columns
+    equal those the general path computes from the rows' directions (a power lobe keeps
+    the values y, whose product with s2 is the general path's ya)."""
+    from fitting.engine import _stages
+    from fitting.prepare import FitRows, fit_rows, solver_arrays
+
+    stage = _stages(MODELS[name], FitOptions())[0]
+    sub = fit_rows(full_grid_table, None, 80.0, "x").every(29)
+    ours = dict(solver_arrays(stage, sub, np.float64, compress=False))
+    plain = FitRows(*sub.directions(), sub.values, sub.weight)
+    general = solver_arrays(stage, plain, np.float64, compress=False)
+    assert ("y" in ours) == (name == "phong")
+    if "y" in ours:
+        ours["ya"] = ours["s2"] * ours.pop("y")
+    leaves = jax.tree_util.tree_leaves_with_path
+    ours_leaves, general_leaves = dict(leaves(ours)), dict(leaves(general))
+    assert ours_leaves.keys() == general_leaves.keys()
+    for key, value in general_leaves.items():
+        np.testing.assert_array_equal(ours_leaves[key], value, err_msg=str(key))
+
+
+def test_full_grid_rows_sum_their_lambert_column_once(full_grid_table):
+    """The energy and kd's column sums of full-grid rows: those of their arrays."""
+    from fitting.prepare import fit_rows
+
+    rows = fit_rows(full_grid_table, None, 80.0, "x")
+    a = rows.grid.a_padded()
+    ya = a * rows.padded_values
+    sums = rows.lambert_sums()
+    np.testing.assert_allclose(rows.energy, np.sum(ya * ya), rtol=1e-13)
+    np.testing.assert_allclose(sums["g11"], np.sum((a / np.pi) ** 2), rtol=1e-13)
+    np.testing.assert_allclose(sums["h1"], np.sum(a / np.pi * ya, axis=1), rtol=1e-13)
+    weighted = rows.weight * rows.cos_i**2 / (3.0 * rows.weight.sum())
+    np.testing.assert_allclose(rows.energy, np.sum(weighted * (rows.values**2).T), rtol=1e-12)
