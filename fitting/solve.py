@@ -323,4 +323,4 @@ def run_compiled(kind: str, problem: Problem, a, b, x64: bool):
     paid = compile_s if _compiled.cache_info().hits == before else 0.0
     with jax.enable_x64(x64):
         out = compiled(a, b)
-    return jax.device_get(out), paid
+    return jax.tree_util.tree_map(np.asarray, out), paid  # (jax.device_get: 0.15 ms more)
