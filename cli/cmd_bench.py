@@ -13,6 +13,8 @@ DEFAULT_BENCH_MODELS = ("blinn-phong", "torrance-sparrow", "phong")
 DEFAULT_NOISE = 0.01
 QUICK_STRIDE = 8
 QUICK_CATALOG = ("gold", "white-diffuse")
+DEFAULT_PAIRS = 21
+QUICK_PAIRS = 3
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -32,6 +34,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help=f"coarse grid (stride {QUICK_STRIDE}) and one timed repeat, for tests")  # fmt: skip
     parser.add_argument("--repeats", type=options.count("--repeats", 1, 100), default=None,
                         help="timed steady-state calls of our fit per model (default 3; --quick: 1)")  # fmt: skip
+    parser.add_argument("--pairs", type=options.count("--pairs", 1, 1000), default=None,
+                        help="back-to-back phong / blinn-phong rounds when both are benched "
+                        f"(default {DEFAULT_PAIRS}; --quick: {QUICK_PAIRS})")  # fmt: skip
     parser.add_argument("--noise", type=options.finite("--noise", 0.0, 10.0), default=DEFAULT_NOISE,
                         help=f"multiplicative noise of the synthesised table (default {DEFAULT_NOISE})")  # fmt: skip
     options.add_seed(parser)
@@ -52,8 +57,9 @@ def run(args: argparse.Namespace) -> int:
     from brdf import parse_model_list
     from brdf.outputs import write_text_atomic
     from fitting import FitOptions, enable_compilation_cache
-    from studies.bench import bench_markdown, run_bench
+    from studies.bench import bench_markdown, run_bench, synthesize_bench_table
     from studies.bench_catalog import catalog_markdown, run_catalog_bench
+    from studies.bench_pair import PAIR, pair_line, run_pairs
 
     models = parse_model_list(args.models)
     stride = args.stride if args.stride is not None else (QUICK_STRIDE if args.quick else 1)
@@ -64,17 +70,24 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {record.model}: ours {record.time_s:.3f} s, baseline "
               f"{record.baseline_time_s:.3f} s", file=sys.stderr)  # fmt: skip
 
+    names = [m.name for m in models]
+    fit_options = FitOptions(solver=args.solver, precision=args.precision, seed=args.seed)
+    table = synthesize_bench_table(noise=args.noise, seed=args.seed)
     records = run_bench(
-        [m.name for m in models], stride=stride, repeats=repeats, noise=args.noise,
-        seed=args.seed, baseline=not args.no_baseline, progress=progress,
-        options=FitOptions(solver=args.solver, precision=args.precision),
+        names, stride=stride, repeats=repeats, seed=args.seed, baseline=not args.no_baseline,
+        table=table, progress=progress, options=fit_options,
     )  # fmt: skip
+    pair = None
+    if set(PAIR) <= set(names):
+        pairs = args.pairs or (QUICK_PAIRS if args.quick else DEFAULT_PAIRS)
+        pair = run_pairs(table.to_samples(stride=stride), pairs, options=fit_options)
     catalog = None
     if not args.no_catalog:
         materials = QUICK_CATALOG if args.quick else None
         catalog = run_catalog_bench(materials, stride=QUICK_STRIDE if args.quick else 1)
     if args.json:
         out = {"models": [r.to_record() for r in records],
+               "pair": None if pair is None else pair.to_record(),
                "catalog": None if catalog is None else catalog.to_record()}  # fmt: skip
         write_text_atomic(args.json, json.dumps(out, sort_keys=True, indent=2) + "\n")
     n = records[0].n_samples if records else 0
@@ -83,6 +96,8 @@ def run(args: argparse.Namespace) -> int:
           f"{repeats}; ratio = baseline / ours; peak mem = peak RSS growth during the call; "
           f"machine load (1, 5, 15 min) {load}; {os.cpu_count()} cores")  # fmt: skip
     print(bench_markdown(records), end="")
+    if pair is not None:
+        print(pair_line(pair), end="")
     if catalog is not None:
         print(catalog_markdown(catalog), end="")
     return 0

@@ -92,13 +92,17 @@ def test_measure_peak_sees_an_allocation():
 
 def test_cli_bench_quick_prints_table_and_writes_json(tmp_path, capsys):
     out = tmp_path / "bench.json"
-    code = main(["bench", "--quick", "--models", "blinn-phong", "--json", str(out),
+    code = main(["bench", "--quick", "--models", "blinn-phong,phong", "--json", str(out),
                  "--cache-dir", str(tmp_path / "jax")])  # fmt: skip
     assert code == 0
     printed = capsys.readouterr().out
     written = json.loads(out.read_text())
     records = written["models"]
-    assert [r["model"] for r in records] == ["blinn-phong"]
+    assert [r["model"] for r in records] == ["blinn-phong", "phong"]
+    pair = written["pair"]
+    assert len(pair["ratios"]) == 3  # 2 x 1 repeat + 1
+    assert pair["median"] == pytest.approx(float(np.median(pair["ratios"])))
+    assert f"median {pair['median']:.2f}x" in printed
     r = records[0]
     assert r["time_s"] > 0 and r["baseline_time_s"] > 0
     assert 0 < r["prepare_s"] <= r["time_s"]
@@ -121,6 +125,21 @@ def test_cli_bench_quick_prints_table_and_writes_json(tmp_path, capsys):
     assert catalog["wall_s"] >= catalog["synthesis_s"] > 0
     assert "| catalog fit |" in printed
     assert out.read_text() == json.dumps(written, sort_keys=True, indent=2) + "\n"
+
+
+def test_pairs_time_both_models_back_to_back(coarse_samples):
+    from studies.bench_pair import pair_line, run_pairs
+
+    record = run_pairs(coarse_samples, 4, options=FitOptions(restarts=0))
+    assert (record.numerator, record.denominator) == ("phong", "blinn-phong")
+    assert len(record.numerator_times_s) == len(record.denominator_times_s) == 4
+    assert all(t > 0 for t in record.numerator_times_s + record.denominator_times_s)
+    times = zip(record.numerator_times_s, record.denominator_times_s, strict=True)
+    expected = [a / b for a, b in times]
+    assert record.ratios == pytest.approx(expected)
+    assert record.median == pytest.approx(float(np.median(expected)))
+    assert "4 back-to-back pairs" in pair_line(record)
+    assert json.loads(json.dumps(record.to_record()))["median"] == pytest.approx(record.median)
 
 
 def test_bench_markdown_has_one_row_per_record(coarse_samples):
