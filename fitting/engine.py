@@ -46,9 +46,6 @@ AGREEMENT_RTOL = 1e-4
 """Starts whose final loss is within this relative distance of the best one 'agree'."""
 SEARCH_ROWS = 32768
 """Problems with more solver rows than this search on a regular subsample first."""
-START_ROWS = 2048
-"""A start's exact Newton search on that subsample begins on a coarser one of about this
-many rows (`fitting.newton.newton_solve` with two levels), which takes most of its steps."""
 
 
 def as_samples(data: Samples | MERLTable) -> Samples:
@@ -220,12 +217,6 @@ def _fit_rows(
         thinning = math.ceil(len(rows) / SEARCH_ROWS)
     # Rows that do not merge (more rows than SEARCH_ROWS left) have no subsample that does.
     search_arrays = arrays if thinning == 1 else arrays_for(rows.every(thinning), False)
-    start_thinning = max(thinning, math.ceil(len(rows) / START_ROWS)) if thinning > 1 else 1
-    if start_thinning >= 2 * thinning and _search_method(stages[0]) == "newton":
-        coarse = solver_arrays(stages[0], rows.every(start_thinning), dtype, compress=False)
-        search_arrays = [(coarse, search_arrays[0]), *search_arrays[1:]]
-    else:
-        start_thinning = thinning
     prepare_s = rows_s + time.perf_counter() - t_arrays
     floor = (1e-12 if options.x64 else 1e-6) * rows.energy
     runs = [
@@ -260,7 +251,7 @@ def _fit_rows(
         restarts_agreed=agreed,
         standard_errors=errors,
         extra={
-            **_record_extras(options, metadata, rows, stages, arrays, (thinning, start_thinning)),
+            **_record_extras(options, metadata, rows, stages, arrays, thinning),
             "prepare_s": prepare_s,
         },
     )
@@ -279,7 +270,7 @@ def _status(best: _StartRun, model, rows: FitRows, stages, options: FitOptions, 
     return status, message
 
 
-def _record_extras(options: FitOptions, metadata, rows, stages, arrays, thinnings) -> dict:
+def _record_extras(options: FitOptions, metadata, rows, stages, arrays, thinning) -> dict:
     """What params.json records beside the result: the options used and the data's shape."""
     return {
         "bin_position": metadata.get("assumed_bin_position", metadata.get("bin_position")),
@@ -291,8 +282,7 @@ def _record_extras(options: FitOptions, metadata, rows, stages, arrays, thinning
         "precision": options.precision,
         "projection": stages[0].projection,
         "solver_rows": solver_rows(arrays[0]),
-        "search_thinning": thinnings[0],
-        "start_thinning": thinnings[1],
+        "search_thinning": thinning,
         "seed": options.seed,
         "scene": metadata.get("scene"),
     }

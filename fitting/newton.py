@@ -27,10 +27,6 @@ moments of x^n (log x)^k, k <= 4, hence the sums as a Taylor series in the expon
 model of the loss near the pass's exponent, on which the search takes its steps there
 without passing over the rows again (`fitting.lobe_sums.power_loss_derivatives`). A
 polish from the thinned search's answer then takes one or two passes over the full grid.
-
-A search may run through levels of data (`newton_solve` given a tuple of arrays): a start
-on a few thousand rows of the grid takes most of its steps there, at a small part of a
-pass's cost, and ends on the thinned subsample in one or two of its passes.
 """
 
 from __future__ import annotations
@@ -256,24 +252,13 @@ def _search(derivatives, u_start, atol, rtol, max_steps):
     return out["u"], out["steps"], out["done"], (out["taylor"], out["at"])
 
 
-def newton_solve(u0: dict, data: dict | tuple, problem: Problem) -> dict:
-    """The search from `u0`, with the same outputs as `solve`'s compiled solve. `data`: the
-    solver's arrays, or a tuple of them, coarsest first (subsamples of the last): the
-    search then runs on each in turn, each starting where the one before ended, and its
-    outputs are those of the last (its steps: those of all)."""
-    levels = data if isinstance(data, tuple) else (data,)
+def newton_solve(u0: dict, data: dict, problem: Problem) -> dict:
+    """The search from `u0`, with the same outputs as `solve`'s compiled solve."""
     names = problem.search_names
+    derivatives, final = _loss_derivatives(problem, data)
     atol, rtol = problem.solver.atol, problem.solver.rtol
     u_start = jnp.stack([jnp.asarray(u0[n]) for n in names])
-    steps_before = jnp.asarray(0)
-    for level in levels[:-1]:
-        derivatives, _ = _loss_derivatives(problem, level)
-        u_start, steps, _, _ = _search(derivatives, u_start, atol, rtol, problem.max_steps)
-        steps_before = steps_before + steps
-    data = levels[-1]
-    derivatives, final = _loss_derivatives(problem, data)
     u, steps, done, (taylor, at) = _search(derivatives, u_start, atol, rtol, problem.max_steps)
-    steps = steps + steps_before
     _, transforms = residual_fn(problem)
     u_dict = dict(zip(names, u, strict=True))
     # The loss from the five sums, as the search saw them (expanded to a last step below

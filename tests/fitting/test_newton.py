@@ -112,24 +112,3 @@ def test_power_lobe_search_reports_the_exact_loss_of_its_minimum(monkeypatch):
             np.testing.assert_allclose(out["params"][k], theirs["params"][k], rtol=1e-7)
     np.testing.assert_allclose(ours[0]["loss"], exact, rtol=1e-10)
     np.testing.assert_allclose(ours[0]["params"]["exponent"], TRUTH["phong"]["exponent"], rtol=0.05)
-
-
-def test_search_through_a_coarse_level_ends_at_the_fine_levels_minimum():
-    """A tuple of arrays (a subsample first): the search on the last from where the coarse
-    one ended, its steps counted together."""
-    with jax.enable_x64(True):
-        stage, data = _problem_and_data("phong")
-        options = FitOptions()
-        rows = fit_rows(_samples("phong"), None, options.grazing_cutoff_deg, "phong")
-        coarse = solver_arrays(stage, rows.every(7), np.float64, compress=False)
-        coarse = jax.tree_util.tree_map(jnp.asarray, coarse)
-        solve = _solver(stage)
-        one = solve(-1.2, data)
-        first = solve(-1.2, coarse)
-        then = solve(first["u"]["exponent"], data)
-        two = solve(-1.2, (coarse, data))
-    assert abs(float(first["u"]["exponent"]) - float(one["u"]["exponent"])) > 1e-6
-    np.testing.assert_allclose(two["u"]["exponent"], then["u"]["exponent"], rtol=1e-12)
-    np.testing.assert_allclose(two["u"]["exponent"], one["u"]["exponent"], rtol=1e-7)
-    np.testing.assert_allclose(two["loss"], one["loss"], rtol=1e-10)
-    assert int(two["steps"]) == int(first["steps"]) + int(then["steps"])
