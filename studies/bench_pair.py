@@ -20,8 +20,8 @@ from fitting import FitOptions, fit
 PAIR = ("phong", "blinn-phong")
 """(numerator, denominator): the ratio is the first model's time over the second's."""
 DEFAULT_PAIRS = 21
-"""Rounds: with 7 the median moved between 1.26x and 1.58x over runs on a shared machine,
-with 21 between 1.37x and 1.40x."""
+"""Rounds: with 7 the median moved by about 0.3 from run to run on a shared 2-core machine,
+with 21 by about 0.1."""
 
 
 @dataclass(frozen=True)
