@@ -41,6 +41,11 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def _projection_scale(weight: np.ndarray, cos_i: np.ndarray, length: int) -> np.ndarray:
+    """a = sqrt(w / (3 sum w)) cos(theta_i) of rows, padded to `length`, read-only."""
+    return _frozen(padded(np.sqrt(weight / (3.0 * float(weight.sum()))) * cos_i, length))
+
+
 @dataclass(frozen=True, eq=False)
 class GridGeometry:
     """The fitted rows of the full MERL grid at one bin position and cut-off (see the
@@ -86,12 +91,12 @@ class GridGeometry:
             weight, cos_i = self.weight[::step], self.cos_i[::step]
             n = len(weight)
             length = padded_length(n)
-            a = padded(np.sqrt(weight / (3.0 * float(weight.sum()))) * cos_i, length)
+            a = _projection_scale(weight, cos_i, length)
             features = {
                 k: padded(v, length, FEATURE_FILLS.get(k))
                 for k, v in self.every_features(form, step).items()
             }
-            return {"s2": _frozen(a), "b1": _frozen(padded(a[:n] / np.pi, length)),
+            return {"s2": a, "b1": _frozen(padded(a[:n] / np.pi, length)),
                     "features": {k: _frozen(v) for k, v in features.items()}}  # fmt: skip
 
         return self._cached(("columns", form.model_name, step), compute)
@@ -107,11 +112,7 @@ class GridGeometry:
     def a_padded(self) -> np.ndarray:
         """(n_padded,) a = sqrt(w / (3 sum w)) cos(theta_i), zero on padding rows."""
 
-        def compute():
-            root_w = np.sqrt(self.weight / (3.0 * float(self.weight.sum())))
-            return _frozen(padded(root_w * self.cos_i, self.n_padded))
-
-        return self._cached("a", compute)
+        return self._cached("a", lambda: _projection_scale(self.weight, self.cos_i, self.n_padded))
 
     def a_dot_a(self) -> float:
         """sum a^2 over the rows (`a_padded`)."""
