@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -78,6 +79,18 @@ class BRDFModel:
     def eval(self, params: Params, wi: jnp.ndarray, wo: jnp.ndarray) -> jnp.ndarray:
         return self.eval_fn(params, wi, wo)
 
+    def evaluate(self, params: Mapping[str, object], wi, wo) -> np.ndarray:
+        """f_r (..., 3) at `params` for directions `wi`, `wo` (..., 3), in float64, as numpy:
+        one compiled call (compiled once per model and shape, for every caller)."""
+        import jax
+
+        with jax.enable_x64(True):
+            p = {k: jnp.asarray(np.asarray(v, dtype=np.float64)) for k, v in params.items()}
+            value = _compiled(self.eval_fn)(
+                p, jnp.asarray(wi, dtype=jnp.float64), jnp.asarray(wo, dtype=jnp.float64)
+            )
+            return np.asarray(value, dtype=np.float64)
+
     def validate(self, params: Mapping[str, object]) -> dict[str, np.ndarray]:
         """Check names, shapes, finiteness and ranges; return float64 numpy arrays.
 
@@ -120,6 +133,13 @@ class BRDFModel:
     def default_params(self) -> dict[str, np.ndarray]:
         """Each parameter at its documented default (a mid-range, plausible material)."""
         return {p.name: np.full(p.shape, p.default) for p in self.parameters}
+
+
+@functools.cache
+def _compiled(eval_fn: Callable) -> Callable:
+    import jax
+
+    return jax.jit(eval_fn)
 
 
 def albedo_parameter(name: str, description: str, default: float) -> Parameter:

@@ -33,12 +33,7 @@ def _frame(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _specular(model, params: Mapping[str, np.ndarray], wi: np.ndarray, wo: np.ndarray):
     """f_r minus the diffuse kd / pi, per unit (RGB) specular colour; float64 (N, 3)."""
-    import jax
-    import jax.numpy as jnp
-
-    with jax.enable_x64(True):
-        p = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in params.items()}
-        value = np.asarray(model.eval(p, jnp.asarray(wi), jnp.asarray(wo)), dtype=np.float64)
+    value = model.evaluate(params, wi, wo)
     above = (wi[..., 2] > 0) & (wo[..., 2] > 0)
     return np.where(above[..., None], value - _kd(params) / np.pi, 0.0)
 

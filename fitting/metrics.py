@@ -64,8 +64,20 @@ def metric_target(metric: str, measured: jnp.ndarray, cos_i: jnp.ndarray) -> jnp
     if metric == "log":
         return jnp.log1p(jnp.maximum(measured * cos_i, 0.0))
     if metric == "cbrt":
-        return jnp.cbrt(measured * cos_i + CBRT_EPS)
+        return cube_root(measured * cos_i + CBRT_EPS)
     raise UnknownNameError(f"unknown metric {metric!r} (choose from {', '.join(METRICS)})")
+
+
+def cube_root(x: jnp.ndarray) -> jnp.ndarray:
+    """The real cube root, to about 1e-15 relative for |x| > 1e-280: exp(log|x| / 3) and one
+    Newton step, with the sign of x (0 at 0). XLA's own `cbrt`, or a `where` in the
+    expression, makes the CPU loop scalar: 60 against 12 ms for 2.7 million float64 values."""
+    import jax.numpy as jnp
+
+    size = jnp.abs(x)
+    y = jnp.exp(jnp.log(size + 1e-300) / 3.0)
+    y = y - (y - size / (y * y)) / 3.0
+    return jnp.sign(x) * y
 
 
 def residual_from_target(
@@ -79,7 +91,7 @@ def residual_from_target(
     if metric == "log":
         return root_w * (target - jnp.log1p(fitted * cos_i))
     if metric == "cbrt":
-        return root_w * (target - jnp.cbrt(fitted * cos_i + CBRT_EPS))
+        return root_w * (target - cube_root(fitted * cos_i + CBRT_EPS))
     raise UnknownNameError(f"unknown metric {metric!r} (choose from {', '.join(METRICS)})")
 
 

@@ -102,24 +102,9 @@ class Report:
 def evaluate_model(
     model, params: Mapping[str, object], wi: np.ndarray, wo: np.ndarray
 ) -> np.ndarray:
-    """f_r (..., 3) of `model` at `params` in float64, as numpy (one compiled call)."""
-    import jax
-    import jax.numpy as jnp
-
-    model = get_model(model)
-    with jax.enable_x64(True):
-        p = {k: jnp.asarray(np.asarray(v, dtype=np.float64)) for k, v in params.items()}
-        value = _jitted_eval(model)(
-            p, jnp.asarray(wi, dtype=jnp.float64), jnp.asarray(wo, dtype=jnp.float64)
-        )
-        return np.asarray(value, dtype=np.float64)
-
-
-@functools.cache
-def _jitted_eval(model):
-    import jax
-
-    return jax.jit(model.eval)
+    """f_r (..., 3) of `model` (a name or `BRDFModel`) at `params` in float64, as numpy (one
+    compiled call: `BRDFModel.evaluate`)."""
+    return get_model(model).evaluate(params, wi, wo)
 
 
 @dataclass(frozen=True)
@@ -193,10 +178,12 @@ def _jitted_losses(model, metrics: tuple[str, ...]):
 
     def losses(params, wi, wo, targets, cos_i, root_w):
         fitted = model.eval(params, wi, wo).T
-        return jnp.stack([
-            jnp.sum(residual_from_target(m, t, fitted, cos_i, root_w) ** 2)
-            for m, t in zip(metrics, targets, strict=True)
-        ])  # fmt: skip
+        values = []
+        for m, t in zip(metrics, targets, strict=True):
+            if values:  # one sum at a time: XLA's CPU loop over several sums is not vectorised
+                fitted, _ = jax.lax.optimization_barrier((fitted, values[-1]))
+            values.append(jnp.sum(residual_from_target(m, t, fitted, cos_i, root_w) ** 2))
+        return jnp.stack(values)
 
     return jax.jit(losses)
 

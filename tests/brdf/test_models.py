@@ -393,3 +393,20 @@ def test_registry_names_and_errors():
         get_model("cook")
     with pytest.raises(UnknownNameError):
         parse_model_list(" , ")
+
+
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_evaluate_is_eval_in_float64_as_numpy(name):
+    model = MODELS[name]
+    rng = np.random.default_rng(5)
+    params = random_params(model, rng)
+    wi, wo = (
+        random_directions(rng, 64).reshape(8, 8, 3),
+        random_directions(rng, 64).reshape(8, 8, 3),
+    )
+    value = model.evaluate(params, wi, wo)
+    assert isinstance(value, np.ndarray) and value.dtype == np.float64 and value.shape == (8, 8, 3)
+    with jax.enable_x64(True):
+        p = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in params.items()}
+        expected = np.asarray(model.eval(p, jnp.asarray(wi), jnp.asarray(wo)))
+    assert np.allclose(value, expected, rtol=1e-13, atol=0)
