@@ -136,6 +136,30 @@ def atomic_output(path: str | os.PathLike, *, force: bool = True) -> Iterator[Pa
         raise
 
 
+PNG_COMPRESS_LEVEL = 3
+"""zlib level of every PNG the toolkit writes: about half the encoding time of the default
+6 for the report's figures and renders, at sizes within 10 % of it."""
+
+
+def write_figure_png(
+    fig, path: str | os.PathLike, *, dpi: int | None = None, force: bool = True
+) -> None:
+    """Save matplotlib figure `fig` as a PNG at `path` (at `dpi`, default the figure's own),
+    atomically; no "Software" entry, so the bytes depend on the figure alone."""
+    with atomic_output(path, force=force) as tmp:
+        fig.savefig(tmp, format="png", dpi=dpi or "figure", metadata={"Software": None},
+                    pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})  # fmt: skip
+
+
+def write_image_png(path: str | os.PathLike, pixels, *, force: bool = True) -> None:
+    """Save an 8-bit (H, W) or (H, W, 3|4) array as a PNG at `path`, atomically."""
+    import matplotlib.image
+
+    with atomic_output(path, force=force) as tmp:
+        matplotlib.image.imsave(tmp, pixels, format="png", metadata={"Software": None},
+                                pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})  # fmt: skip
+
+
 def replace_together(writers: Sequence[tuple[Path, Callable[[Path], None]]]) -> None:
     """Write several files so that either every target is replaced or none is.
 

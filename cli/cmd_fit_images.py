@@ -90,7 +90,7 @@ def _pairs(images, scene) -> list[tuple[str, str]]:
 
 def run(args: argparse.Namespace) -> int:
     from brdf import DEFAULT_MODELS, check_name, parse_model_list
-    from brdf.outputs import atomic_output, prepare_output_dir
+    from brdf.outputs import prepare_output_dir, write_image_png
     from fitting import enable_compilation_cache, params_markdown, write_tables
     from scenes.diff_render import RenderFitSettings
     from studies.image_fit import IMAGE_GRAZING_CUTOFF_DEG, ImageFitSettings, fit_images
@@ -111,11 +111,8 @@ def run(args: argparse.Namespace) -> int:
         white_reference=white, white_albedo=args.white_albedo, settings=settings,
         material=material,
     )  # fmt: skip
-    import matplotlib.image
-
     out_dir = prepare_output_dir(args.out_dir)
-    with atomic_output(out_dir / "mask.png") as tmp:
-        matplotlib.image.imsave(tmp, outcome.mask(), format="png")
+    write_image_png(out_dir / "mask.png", outcome.mask())
     write_tables(outcome.results, out_dir)
     print("\n".join(outcome.report_lines()))
     if not args.quiet:

@@ -22,7 +22,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from brdf.errors import DataFormatError, InvalidParameterError
-from brdf.outputs import atomic_output
+from brdf.outputs import atomic_output, write_figure_png, write_image_png
 
 REFERENCE_LABEL = "reference"
 
@@ -72,10 +72,7 @@ def write_png(
     path: str | os.PathLike, image: np.ndarray, *, exposure: float = 0.0, force: bool = True
 ) -> None:
     """Write the tone-mapped PNG of a linear image, atomically."""
-    import matplotlib.image
-
-    with atomic_output(path, force=force) as tmp:
-        matplotlib.image.imsave(tmp, tone_map(image, exposure=exposure), format="png")
+    write_image_png(path, tone_map(image, exposure=exposure), force=force)
 
 
 # --- Error metrics ----------------------------------------------------------------------------
@@ -144,59 +141,37 @@ def side_by_side_figure(
     title: str = "",
     exposure: float = 0.0,
 ):
-    """Matplotlib figure: top row reference | each model, bottom row each model's error map.
+    """Matplotlib figure: top row reference | each model, bottom row each model's error map,
+    every image at its own pixels (`scenes.image_grid`).
 
     The error maps share one colour scale (0 to the largest 99.5th percentile over the models)
     and one colour bar; each model's RMSE / PSNR / relative L2 is printed above its image.
     """
-    from matplotlib.figure import Figure
+    from matplotlib.colors import Normalize
+
+    from .image_grid import ColourBar, Panel, heat_pixels, image_grid_figure
 
     labels = list(images)
-    columns = 1 + len(labels)
-    width = 2.6 * columns + 0.8
-    fig = Figure(figsize=(width, 5.6))
-    axes = fig.subplots(2, columns, squeeze=False)
-    fig.subplots_adjust(left=0.1 / width, right=1.0 - 0.9 / width, bottom=0.03, top=0.84,
-                        wspace=0.08, hspace=0.3)  # fmt: skip
     maps = {label: error_map(reference, images[label]) for label in labels}
-    vmax = max([float(np.percentile(m, 99.5)) for m in maps.values()] + [1e-6])
-    axes[0, 0].imshow(tone_map(reference, exposure=exposure))
-    axes[0, 0].set_title(f"{REFERENCE_LABEL}\npeak {float(np.max(reference)):.3g}", fontsize=9)
-    axes[1, 0].axis("off")
-    axes[1, 0].text(
-        0.0,
-        0.5,
-        "bottom row:\n|model - reference|\nmean over RGB,\nlinear radiance\n\nPSNR peak =\nreference max",
-        fontsize=8,
-        va="center",
-        transform=axes[1, 0].transAxes,
-    )
-    heat = None
-    for col, label in enumerate(labels, start=1):
+    norm = Normalize(0.0, max([float(np.percentile(m, 99.5)) for m in maps.values()] + [1e-6]))
+    top = [Panel(tone_map(reference, exposure=exposure),
+                 f"{REFERENCE_LABEL}\npeak {float(np.max(reference)):.3g}")]  # fmt: skip
+    bottom = [Panel(text="bottom row:\n|model - reference|\nmean over RGB,\nlinear radiance"
+                         "\n\nPSNR peak =\nreference max")]  # fmt: skip
+    for label in labels:
         e = errors[label]
-        axes[0, col].imshow(tone_map(images[label], exposure=exposure))
-        axes[0, col].set_title(
+        top.append(Panel(
+            tone_map(images[label], exposure=exposure),
             f"{label}\nRMSE {e['rmse']:.3g}  PSNR {e['psnr']:.1f} dB\nrel. L2 {e['relative_l2']:.3f}",
-            fontsize=8,
-        )
-        heat = axes[1, col].imshow(maps[label], cmap="inferno", vmin=0.0, vmax=vmax)
-        axes[1, col].set_title(f"error: {label}", fontsize=8)
-    for ax in axes.flat:
-        ax.set_xticks([])
-        ax.set_yticks([])
-    if heat is not None:
-        colour_bar_axes = fig.add_axes((1.0 - 0.75 / width, 0.06, 0.12 / width, 0.34))
-        fig.colorbar(heat, cax=colour_bar_axes, label="|error| (linear)")
-    if title:
-        fig.suptitle(title, fontsize=10)
-    return fig
+        ))  # fmt: skip
+        bottom.append(Panel(heat_pixels(maps[label], "inferno", norm), f"error: {label}"))
+    bar = ColourBar("inferno", norm, "|error| (linear)", row=1) if labels else None
+    return image_grid_figure([top, bottom], title=title, colour_bar=bar, dpi=110)
 
 
 def write_side_by_side(path: str | os.PathLike, *args, force: bool = True, **kwargs) -> None:
     """`side_by_side_figure(*args, **kwargs)` saved as PNG at `path`, atomically."""
-    fig = side_by_side_figure(*args, **kwargs)
-    with atomic_output(path, force=force) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
+    write_figure_png(side_by_side_figure(*args, **kwargs), path, force=force)
 
 
 # --- Reference and fits -----------------------------------------------------------------------

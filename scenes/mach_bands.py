@@ -176,8 +176,6 @@ def mach_figure(images: Mapping[str, np.ndarray], profiles: Mapping[str, MachPro
 
 
 def write_mach_figure(path: str | os.PathLike, images, profiles, title: str = "") -> None:
-    from brdf.outputs import atomic_output
+    from brdf.outputs import write_figure_png
 
-    fig = mach_figure(images, profiles, title)
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=100)
+    write_figure_png(mach_figure(images, profiles, title), path, dpi=100)

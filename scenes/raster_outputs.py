@@ -34,34 +34,30 @@ class RasterRun:
 
 
 def comparison_figure(raster: np.ndarray, mitsuba: np.ndarray, errors: Mapping, title: str):
-    """Matplotlib figure: raster | Mitsuba | |raster - Mitsuba| (mean over RGB)."""
-    from matplotlib.figure import Figure
+    """Matplotlib figure: raster | Mitsuba | |raster - Mitsuba| (mean over RGB), every image
+    at its own pixels (`scenes.image_grid`)."""
+    from matplotlib.colors import Normalize
 
     from . import error_map, tone_map
+    from .image_grid import ColourBar, Panel, heat_pixels, image_grid_figure
 
-    fig = Figure(figsize=(9.0, 3.4))
-    axes = fig.subplots(1, 3)
-    fig.subplots_adjust(left=0.01, right=0.93, bottom=0.03, top=0.84, wspace=0.06)
-    axes[0].imshow(tone_map(raster))
-    axes[0].set_title("OpenGL raster", fontsize=9)
-    axes[1].imshow(tone_map(mitsuba))
-    axes[1].set_title("Mitsuba (path traced)", fontsize=9)
-    heat = axes[2].imshow(error_map(mitsuba, raster), cmap="inferno")
+    heat = error_map(mitsuba, raster)
+    norm = Normalize(0.0, max(float(np.max(heat)), 1e-6))
     psnr = "inf" if errors["psnr"] is None else f"{errors['psnr']:.1f}"
-    axes[2].set_title(f"|error|  PSNR {psnr} dB, rel. L2 {errors['relative_l2']:.4f}", fontsize=8)
-    fig.colorbar(heat, cax=fig.add_axes((0.94, 0.1, 0.012, 0.66)))
-    for ax in axes:
-        ax.set_xticks([])
-        ax.set_yticks([])
-    fig.suptitle(title, fontsize=9)
-    return fig
+    row = [
+        Panel(tone_map(raster), "OpenGL raster"),
+        Panel(tone_map(mitsuba), "Mitsuba (path traced)"),
+        Panel(heat_pixels(heat, "inferno", norm),
+              f"|error|  PSNR {psnr} dB, rel. L2 {errors['relative_l2']:.4f}"),
+    ]  # fmt: skip
+    bar = ColourBar("inferno", norm, "|error| (linear)", row=0)
+    return image_grid_figure([row], title=title, colour_bar=bar)
 
 
 def _save(fig, path: Path, force: bool) -> None:
-    from brdf.outputs import atomic_output
+    from brdf.outputs import write_figure_png
 
-    with atomic_output(path, force=force) as tmp:
-        fig.savefig(tmp, format="png", dpi=100)
+    write_figure_png(fig, path, force=force)
 
 
 def raster_records(

@@ -8,7 +8,7 @@ import os
 import numpy as np
 
 from brdf.merl import MERL_SHAPE
-from brdf.outputs import atomic_output
+from brdf.outputs import write_figure_png
 
 from .usage import SceneUsage
 
@@ -44,5 +44,4 @@ def write_usage_plot(usage: SceneUsage, path: str | os.PathLike, *, force: bool 
 
     fig = Figure(figsize=(5.2, 4.2), layout="constrained")
     plot_usage(usage, fig.subplots())
-    with atomic_output(path, force=force) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
+    write_figure_png(fig, path, dpi=110, force=force)

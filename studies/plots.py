@@ -14,9 +14,9 @@ render with Agg without touching pyplot's global state (no display needed). Conv
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
-import matplotlib
 import matplotlib.colors as mcolors
 import numpy as np
 from matplotlib.ticker import MaxNLocator
@@ -73,10 +73,13 @@ def plot_lobe(
 ):
     """Polar plot of f_r cos(theta_i) against signed theta_o in the plane of incidence.
 
-    `ax` must be a polar axes. `measured` and each of `fitted` (label -> values) are arrays
-    of shape (n,) aligned with `theta_o_deg`; NaN (missing) points leave gaps. With
-    ``log=True`` the radius is log10 of the value over ``LOG_DYNAMIC_RANGE`` decades below
-    the largest plotted value. The incident direction is drawn as a grey line at -theta_i.
+    Drawn on a plain (Cartesian) `ax`: a curve point of radius r at theta_o sits at
+    (r sin theta_o, r cos theta_o), the normal pointing up, positive theta_o to the right,
+    on a half disc with its grid (arcs at the radial ticks, spokes every 30 deg) drawn as
+    lines. `measured` and each of `fitted` (label -> values) are arrays of shape (n,)
+    aligned with `theta_o_deg`; NaN (missing) points leave gaps. With ``log=True`` the radius
+    is log10 of the value over ``LOG_DYNAMIC_RANGE`` decades below the largest plotted
+    value. The incident direction is drawn as a grey line at -theta_i.
     """
     curves = {"measured": measured} if measured is not None else {}
     curves.update(fitted)
@@ -91,38 +94,63 @@ def plot_lobe(
         return np.log10(np.maximum(values, floor) / floor)
 
     angles = np.radians(theta_o_deg)
-    if measured is not None:
-        ax.plot(angles, radius(measured), label="measured", **MEASURED_STYLE)
-    for k, (label, values) in enumerate(fitted.items()):
-        ax.plot(
-            angles,
-            radius(values),
-            label=label,
-            color=FIT_COLOURS[k % len(FIT_COLOURS)],
-            linewidth=1.3,
-            linestyle="--",
-        )
-    ax.set_theta_zero_location("N")
-    ax.set_theta_direction(-1)
-    ax.set_thetamin(-90)
-    ax.set_thetamax(90)
+    sin_o, cos_o = np.sin(angles), np.cos(angles)
     r_max = float(radius(np.array([peak]))[0]) if peak > 0 else 1.0
-    ax.set_rlim(0.0, 1.05 * r_max if r_max > 0 else 1.0)
-    ax.plot(
-        [-np.radians(theta_i_deg)] * 2, [0.0, 1.05 * r_max], color="0.55", linewidth=1.0, zorder=0
-    )
+    r_max = r_max if r_max > 0 else 1.0
     if log:
-        ticks = np.arange(0, int(np.log10(LOG_DYNAMIC_RANGE)) + 1, 2)
-        ax.set_rticks(ticks, [f"{floor * 10.0**t:.0e}" for t in ticks])
+        ticks = np.arange(0, int(np.log10(LOG_DYNAMIC_RANGE)) + 1, 2, dtype=float)
+        tick_labels = [f"{floor * 10.0**t:.0e}" for t in ticks]
     else:
-        ax.yaxis.set_major_locator(MaxNLocator(4))
-    ax.tick_params(axis="y", labelsize=6)
-    ax.tick_params(axis="x", labelsize=7)
-    # a fixed y: matplotlib's automatic title placement measures every tick label (slow)
+        ticks = MaxNLocator(4).tick_values(0.0, r_max)
+        ticks = ticks[(ticks >= 0.0) & (ticks <= r_max)]
+        tick_labels = [f"{t:g}" for t in ticks]
+    outer = 1.05 * r_max
+    _lobe_grid(ax, outer, ticks[ticks > 0], tick_labels, ticks)
+    ax.plot([-outer * math.sin(math.radians(theta_i_deg)), 0.0],
+            [outer * math.cos(math.radians(theta_i_deg)), 0.0],
+            color="0.55", linewidth=1.0, zorder=1)  # fmt: skip
+    if measured is not None:
+        r = radius(measured)
+        ax.plot(r * sin_o, r * cos_o, label="measured", zorder=3, **MEASURED_STYLE)
+    for k, (label, values) in enumerate(fitted.items()):
+        r = radius(values)
+        ax.plot(r * sin_o, r * cos_o, label=label, color=FIT_COLOURS[k % len(FIT_COLOURS)],
+                linewidth=1.3, linestyle="--", zorder=4)  # fmt: skip
+    ax.set_aspect("equal")
+    ax.set_xlim(-1.22 * outer, 1.22 * outer)
+    ax.set_ylim(-0.14 * outer, 1.16 * outer)
+    ax.axis("off")
+    # a fixed y: matplotlib places a title by measuring what the axes holds (slow)
     ax.set_title(
-        title if title is not None else f"theta_i = {theta_i_deg:g} deg", fontsize=9, y=0.9
+        title if title is not None else f"theta_i = {theta_i_deg:g} deg", fontsize=9, y=1.0
     )
     return ax
+
+
+LOBE_SPOKES_DEG = (-90, -60, -30, 0, 30, 60, 90)
+
+
+def _lobe_grid(ax, outer: float, arcs: np.ndarray, tick_labels: Sequence[str],
+               ticks: np.ndarray) -> None:  # fmt: skip
+    """The half disc of `plot_lobe`: grey arcs at radii `arcs` and spokes, as one collection;
+    the black rim and baseline; the spokes' angle labels and the radial tick labels (on the
+    left half of the baseline, as radii)."""
+    from matplotlib.collections import LineCollection
+
+    half = np.linspace(-np.pi / 2, np.pi / 2, 91)
+    segments = [np.column_stack([r * np.sin(half), r * np.cos(half)]) for r in arcs if r < outer]
+    for spoke in np.radians(LOBE_SPOKES_DEG[1:-1]):
+        segments.append(np.array([[0.0, 0.0], [outer * np.sin(spoke), outer * np.cos(spoke)]]))
+    ax.add_collection(LineCollection(segments, colors="0.75", linewidths=0.8, zorder=0))
+    rim = np.column_stack([outer * np.sin(half), outer * np.cos(half)])
+    ax.plot([*rim[:, 0], rim[0, 0]], [*rim[:, 1], rim[0, 1]], color="black", linewidth=1.0,
+            zorder=2)  # fmt: skip
+    for degrees in LOBE_SPOKES_DEG:
+        a = math.radians(degrees)
+        ax.text(1.1 * outer * math.sin(a), 1.08 * outer * math.cos(a) - 0.02 * outer,
+                f"{degrees}°", fontsize=7, ha="center", va="center")  # fmt: skip
+    for r, text in zip(ticks, tick_labels, strict=True):
+        ax.text(-r, -0.04 * outer, text, fontsize=6, ha="center", va="top")
 
 
 def slice_norm(
@@ -149,47 +177,50 @@ def slice_norm(
     return mcolors.FuncNorm((np.cbrt, lambda y: y**3), vmin=0.0, vmax=vmax, clip=True)
 
 
-def plot_slice(
-    ax,
+SLICE_THETA_H_TICKS_DEG = (0.0, 2.0, 10.0, 30.0, 60.0, 90.0)
+SLICE_THETA_D_TICKS_DEG = (0.0, 30.0, 60.0, 90.0)
+REGION_COLOUR = (0, 255, 255)
+MISSING_COLOUR = (153, 153, 153)
+
+
+def slice_pixels(
     image: np.ndarray,
     *,
     norm: mcolors.Normalize,
-    title: str,
     cmap: str = "magma",
     region: np.ndarray | None = None,
-):
-    """A (theta_h bins, theta_d bins) image; NaN cells (missing data) drawn grey.
+) -> np.ndarray:
+    """A (theta_h bins, theta_d bins) image as (2 n_h, 2 n_d, 3) uint8 pixels, two per cell
+    each way, theta_h = 0 at the bottom and theta_d = 0 at the left, as on the MERL grid.
 
-    Rows are theta_h bins (bottom = 0), columns theta_d bins (left = 0), as on the MERL grid.
-    `region` (boolean, same shape), when given, is outlined in cyan (e.g. the fitted cells).
+    Colours: `cmap` on `norm`; NaN cells (missing data) grey. `region` (boolean, same shape),
+    when given and neither empty nor everything, is outlined in cyan on its inner edge (e.g.
+    the fitted cells).
     """
+    from scenes.image_grid import heat_pixels
+
     image = np.asarray(image, dtype=np.float64)
     if image.ndim != 2:
         raise InvalidParameterError(f"slice image must be 2-D, got shape {image.shape}")
-    colour_map = matplotlib.colormaps[cmap].with_extremes(bad="0.6")
     if isinstance(norm, mcolors.LogNorm):
         image = np.where(np.isfinite(image), np.maximum(image, norm.vmin), np.nan)
-    ax.imshow(
-        np.ma.masked_invalid(image),
-        origin="lower",
-        norm=norm,
-        cmap=colour_map,
-        interpolation="nearest",
-        aspect="auto",
-    )
+    pixels = heat_pixels(_cells(image), cmap, norm, bad=MISSING_COLOUR)
     if region is not None and np.any(region) and not np.all(region):
-        ax.contour(np.asarray(region, dtype=float), levels=[0.5], colors="cyan", linewidths=0.8)
-    n_h, n_d = image.shape
-    if n_h == MERL_BINS:
-        degrees = np.array([0.0, 2.0, 10.0, 30.0, 60.0, 90.0])
-        ax.set_yticks(np.sqrt(degrees / 90.0) * MERL_BINS - 0.5)
-        ax.set_yticklabels([f"{d:g}" for d in degrees])
-    if n_d == MERL_BINS:
-        degrees = np.array([0.0, 30.0, 60.0, 90.0])
-        ax.set_xticks(degrees - 0.5)
-        ax.set_xticklabels([f"{d:g}" for d in degrees])
-    ax.tick_params(labelsize=7)
-    ax.set_xlabel("theta_d (deg)", fontsize=7)
-    ax.set_ylabel("theta_h (deg)", fontsize=7)
-    ax.set_title(title, fontsize=9, y=1.0)  # fixed y: no search over the tick labels
-    return ax
+        inside = _cells(np.asarray(region, dtype=bool))
+        padded = np.pad(inside, 1, mode="edge")
+        interior = padded[:-2, 1:-1] & padded[2:, 1:-1] & padded[1:-1, :-2] & padded[1:-1, 2:]
+        pixels[inside & ~interior] = REGION_COLOUR
+    return pixels
+
+
+def _cells(grid: np.ndarray) -> np.ndarray:
+    """A (rows, columns) grid as pixels: two per cell each way, the first row at the bottom."""
+    return np.repeat(np.repeat(grid[::-1], 2, axis=0), 2, axis=1)
+
+
+def slice_ticks(bins: int, degrees: Sequence[float], *, square_root: bool) -> tuple:
+    """(position, label) ticks of a slice axis of `bins` MERL bins over 0-90 deg: positions
+    as fractions of the axis, square-root spaced for theta_h; none for another bin count."""
+    if bins != MERL_BINS:
+        return ()
+    return tuple((float(np.sqrt(d / 90.0)) if square_root else d / 90.0, f"{d:g}") for d in degrees)

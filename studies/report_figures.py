@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from brdf.errors import InvalidParameterError
-from brdf.outputs import atomic_output
+from brdf.outputs import write_figure_png
 from fitting.metrics import DEFAULT_GRAZING_CUTOFF_DEG
 
 from . import plots
@@ -18,8 +18,7 @@ from .report_model import LOBE_SCALES, SLICE_PHI_D_INDEX, evaluate_model
 
 
 def save_figure(fig, path: Path) -> None:
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=100, metadata={"Software": None})
+    write_figure_png(fig, path)
 
 
 def lobe_figure(table, fits: Sequence, *, scale: str = "both", title: str = ""):
@@ -37,11 +36,10 @@ def lobe_figure(table, fits: Sequence, *, scale: str = "both", title: str = ""):
     rows = ("linear", "log") if scale == "both" else (scale,)
     angles = plots.LOBE_INCIDENCE_DEG
     height = 2.2 * len(rows) + 0.9
-    fig = Figure(figsize=(3.1 * len(angles), height))
-    axes = fig.subplots(len(rows), len(angles), subplot_kw={"projection": "polar"}, squeeze=False)
-    # half discs: each polar axes box is square, its upper half drawn
-    fig.subplots_adjust(left=0.03, right=0.97, bottom=-0.55 / height, top=1.0 + 0.05 / height,
-                        wspace=0.3, hspace=-0.35)  # fmt: skip
+    fig = Figure(figsize=(3.1 * len(angles), height), dpi=100)
+    axes = fig.subplots(len(rows), len(angles), squeeze=False)
+    fig.subplots_adjust(left=0.01, right=0.99, bottom=0.45 / height, top=1.0 - 0.45 / height,
+                        wspace=0.04, hspace=0.25)  # fmt: skip
     for col, theta_i in enumerate(angles):
         theta_o, wi, wo = plots.incidence_plane_directions(theta_i)
         cos_i = wi[:, 2]
@@ -90,40 +88,35 @@ def slice_images(
 
 def slice_figure(table, fits: Sequence, *, scale: str = "cbrt", title: str = ""):
     """theta_h x theta_d slices at phi_d = 90 deg: measured and each fit (top row), each fit's
-    |fit - measured| (bottom row), all on one colour scale with one colour bar. The scale
-    tops out at the largest value inside the grazing cut-off (outlined); beyond it saturates."""
-    from matplotlib.figure import Figure
+    |fit - measured| (bottom row), all on one colour scale with one colour bar, each MERL
+    cell 2 x 2 pixels (`scenes.image_grid`). The scale tops out at the largest value inside
+    the grazing cut-off (outlined); beyond it saturates."""
+    from scenes.image_grid import ColourBar, Panel, image_grid_figure
 
     images, region = slice_images(table, fits)
     measured = images["measured"]
     differences = {m: np.abs(images[m] - measured) for m in images if m != "measured"}
     norm = plots.slice_norm([*images.values(), *differences.values()], scale=scale, region=region)
-    columns = len(images)
-    width = 2.5 * columns + 1.0
-    fig = Figure(figsize=(width, 5.2))
-    axes = fig.subplots(2, columns, squeeze=False)
-    fig.subplots_adjust(left=0.45 / width, right=1.0 - 1.0 / width, bottom=0.09, top=0.9,
-                        wspace=0.35, hspace=0.4)  # fmt: skip
-    for col, (label, image) in enumerate(images.items()):
-        plots.plot_slice(axes[0, col], image, norm=norm, title=label, region=region)
-    for col, (label, diff) in enumerate(differences.items(), start=1):
-        plots.plot_slice(
-            axes[1, col], diff, norm=norm, title=f"|{label} - measured|", region=region
-        )
-    axes[1, 0].axis("off")
-    axes[1, 0].text(
-        0.0,
-        0.5,
+    n_h, n_d = measured.shape
+    theta_h = plots.slice_ticks(n_h, plots.SLICE_THETA_H_TICKS_DEG, square_root=True)
+    theta_d = plots.slice_ticks(n_d, plots.SLICE_THETA_D_TICKS_DEG, square_root=False)
+
+    def panel(image, label, *, left=False, bottom=False) -> Panel:
+        return Panel(
+            plots.slice_pixels(image, norm=norm, region=region), label,
+            left_ticks=theta_h if left else (), left_label="theta_h (deg)" if left else "",
+            bottom_ticks=theta_d if bottom else (), bottom_label="theta_d (deg)" if bottom else "",
+        )  # fmt: skip
+
+    top = [panel(image, label, left=k == 0, bottom=k == 0)
+           for k, (label, image) in enumerate(images.items())]  # fmt: skip
+    note = Panel(text=(
         "f_r (1/sr), mean of RGB\nphi_d = 90 deg\n"
         f"{'cube-root' if scale == 'cbrt' else 'log'} colour scale\nshared by all panels\n"
         f"cyan: theta_i, theta_o <= {DEFAULT_GRAZING_CUTOFF_DEG:g} deg\n(the fitted cells)\n"
-        "grey: missing cells",
-        fontsize=8,
-        va="center",
-        transform=axes[1, 0].transAxes,
-    )
-    colour_bar_axes = fig.add_axes((1.0 - 0.8 / width, 0.12, 0.12 / width, 0.75))
-    fig.colorbar(axes[0, 0].images[0], cax=colour_bar_axes, label="f_r (1/sr)", extend="max")
-    if title:
-        fig.suptitle(title, fontsize=10)
-    return fig
+        "grey: missing cells"
+    ))  # fmt: skip
+    bottom = [note] + [panel(d, f"|{label} - measured|", bottom=True)
+                       for label, d in differences.items()]  # fmt: skip
+    bar = ColourBar("magma", norm, "f_r (1/sr)", row=0, extend="max")
+    return image_grid_figure([top, bottom], title=title, colour_bar=bar, gap_px=30)

@@ -10,7 +10,7 @@ from dataclasses import asdict, fields
 
 import numpy as np
 
-from brdf.outputs import atomic_output, prepare_output_dir, write_text_atomic
+from brdf.outputs import prepare_output_dir, write_figure_png, write_text_atomic
 
 from .tradeoff import TradeoffPoint
 
@@ -115,6 +115,5 @@ def write_tradeoff(points: Sequence[TradeoffPoint], out_dir, *, title: str = "")
     ax_render.set_title("fit time vs in-scene render error", fontsize=9)
     if title:
         fig.suptitle(title, fontsize=10)
-    with atomic_output(paths["png"]) as tmp:
-        fig.savefig(tmp, format="png", dpi=110, metadata={"Software": None})
+    write_figure_png(fig, paths["png"], dpi=110)
     return paths

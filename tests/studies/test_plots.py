@@ -12,10 +12,6 @@ from studies import plots
 from studies.report_model import evaluate_model
 
 
-def polar_ax():
-    return Figure().add_subplot(projection="polar")
-
-
 @pytest.mark.parametrize("theta_i", plots.LOBE_INCIDENCE_DEG)
 def test_incidence_plane_directions_mirror_at_plus_theta_i(theta_i):
     theta_o, wi, wo = plots.incidence_plane_directions(theta_i, n_outgoing=181)
@@ -33,22 +29,24 @@ def test_incidence_plane_directions_rejects_grazing():
 
 @pytest.mark.parametrize("log", [False, True])
 @pytest.mark.parametrize("name", list(MODELS))
-def test_plot_lobe_returns_ax_with_one_line_per_curve(name, log):
+def test_plot_lobe_draws_each_curve_at_its_radius_and_angle(name, log):
     model = MODELS[name]
     params = model.default_params()
     theta_o, wi, wo = plots.incidence_plane_directions(30.0, n_outgoing=61)
     value = plots.channel_mean(evaluate_model(model, params, wi, wo)) * wi[:, 2]
-    ax = polar_ax()
+    ax = Figure().add_subplot()
     out = plots.plot_lobe(ax, theta_o, value, {name: value * 0.9}, theta_i_deg=30.0, log=log)
     assert out is ax
-    labels = [line.get_label() for line in ax.get_lines()]
-    assert labels[:2] == ["measured", name]
-    measured_line = ax.get_lines()[0]
-    radius = measured_line.get_ydata()
+    curves = [line for line in ax.get_lines() if not line.get_label().startswith("_")]
+    assert [line.get_label() for line in curves] == ["measured", name]
+    x, y = curves[0].get_xdata(), curves[0].get_ydata()
+    radius = np.hypot(x, y)
+    assert np.allclose(np.degrees(np.arctan2(x, y))[radius > 0], theta_o[radius > 0])
     if log:  # log10(value / floor), floor = peak / LOG_DYNAMIC_RANGE
         assert np.isclose(radius.max(), np.log10(plots.LOG_DYNAMIC_RANGE))
     else:
         assert np.allclose(radius, value)
+        assert np.allclose(np.hypot(*curves[1].get_data()), 0.9 * value)
 
 
 def test_slice_norm_shares_the_top_of_the_region():
@@ -64,15 +62,25 @@ def test_slice_norm_shares_the_top_of_the_region():
         plots.slice_norm([a], scale="linear")
 
 
-def test_plot_slice_returns_ax_and_masks_missing():
-    image = np.linspace(0.0, 1.0, 90 * 90).reshape(90, 90)
+def test_slice_pixels_put_theta_h_zero_at_the_bottom_and_mark_missing_and_region():
+    image = np.zeros((90, 90))
+    image[0, :] = 1.0  # theta_h bin 0: the bottom row of pixels
     image[-1, -1] = np.nan
-    ax = Figure().add_subplot()
-    norm = plots.slice_norm([image])
-    out = plots.plot_slice(ax, image, norm=norm, title="t", region=image < 0.5)
-    assert out is ax
-    drawn = ax.images[0].get_array()
-    assert drawn.mask[-1, -1] and not drawn.mask[0, 0]
-    assert ax.get_title() == "t"
+    region = np.zeros((90, 90), dtype=bool)
+    region[:45, :45] = True
+    pixels = plots.slice_pixels(image, norm=plots.slice_norm([image]), region=region)
+    assert pixels.shape == (180, 180, 3) and pixels.dtype == np.uint8
+    assert tuple(pixels[0, -1]) == plots.MISSING_COLOUR == tuple(pixels[1, -2])
+    cyan = np.all(pixels == plots.REGION_COLOUR, axis=-1)
+    assert cyan[179 - 89, 10] and cyan[170, 89] and not cyan[150, 40] and not cyan[20, 120]
+    top_of_scale = tuple(pixels[179, 100])  # theta_h bin 0, outside the region
+    assert top_of_scale != tuple(pixels[100, 100]) and tuple(pixels[178, 100]) == top_of_scale
     with pytest.raises(InvalidParameterError, match="2-D"):
-        plots.plot_slice(ax, image[0], norm=norm, title="t")
+        plots.slice_pixels(image[0], norm=plots.slice_norm([image]))
+
+
+def test_slice_ticks_are_square_root_spaced_for_theta_h():
+    theta_h = plots.slice_ticks(90, plots.SLICE_THETA_H_TICKS_DEG, square_root=True)
+    assert theta_h[2] == (pytest.approx(np.sqrt(10.0 / 90.0)), "10") and theta_h[-1][0] == 1.0
+    assert plots.slice_ticks(90, (30.0,), square_root=False) == ((30.0 / 90.0, "30"),)
+    assert plots.slice_ticks(45, (30.0,), square_root=False) == ()
