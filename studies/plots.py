@@ -146,9 +146,13 @@ def _lobe_grid(ax, outer: float, arcs: np.ndarray, tick_labels: Sequence[str],
     ax.plot([*rim[:, 0], rim[0, 0]], [*rim[:, 1], rim[0, 1]], color="black", linewidth=1.0,
             zorder=2)  # fmt: skip
     for degrees in LOBE_SPOKES_DEG:
-        a = math.radians(degrees)
-        ax.text(1.1 * outer * math.sin(a), 1.08 * outer * math.cos(a) - 0.02 * outer,
-                f"{degrees}°", fontsize=7, ha="center", va="center")  # fmt: skip
+        if abs(degrees) == 90:  # beside the baseline's ends, clear of the radial labels
+            x, y = math.copysign(1.03 * outer, degrees), 0.0
+            align = "left" if degrees > 0 else "right"
+        else:
+            a = math.radians(degrees)
+            x, y, align = 1.1 * outer * math.sin(a), 1.06 * outer * math.cos(a), "center"
+        ax.text(x, y, f"{degrees}°", fontsize=7, ha=align, va="center")
     for r, text in zip(ticks, tick_labels, strict=True):
         ax.text(-r, -0.04 * outer, text, fontsize=6, ha="center", va="top")
 
