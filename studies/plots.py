@@ -1,4 +1,5 @@
-"""Plot helpers for reports: each takes a matplotlib `ax` (plus data) and returns the `ax`.
+"""Plot helpers for reports: `plot_lobe` draws on a matplotlib `ax` and returns it; the
+slices are pixels (`slice_pixels`) for `scenes.image_grid`.
 
 No backend is selected here: the report draws on `matplotlib.figure.Figure` objects, which
 render with Agg without touching pyplot's global state (no display needed). Conventions:
@@ -8,8 +9,8 @@ render with Agg without touching pyplot's global state (no display needed). Conv
   back-scattering side at negative theta_o. The plotted quantity is the channel mean of
   f_r * cos(theta_i) (1/sr), the quantity the fitting metrics compare.
 - Half/difference slices are images over the MERL grid's (theta_h, theta_d) bins at one
-  phi_d bin; the theta_h axis is in bin index (square-root spaced, dense near the specular
-  peak) with tick labels in degrees.
+  phi_d bin, two pixels per bin each way; the theta_h axis is in bin index (square-root
+  spaced, dense near the specular peak) with tick labels in degrees (`slice_ticks`).
 """
 
 from __future__ import annotations

@@ -7,7 +7,8 @@ arguments). For each material it
    `stride`-th cell per axis as the fitted samples;
 2. fits every requested model (`fitting.engine.fit`) and evaluates each fit under every
    metric of `fitting.metrics` on the same samples (`metric_losses`);
-3. draws lobe plots in the plane of incidence and theta_h x theta_d slices (`fitting.plots`);
+3. draws lobe plots in the plane of incidence and theta_h x theta_d slices
+   (`studies.report_figures`);
 4. renders the reference and each fit side by side (`scenes.compare.render_comparison`);
 5. draws the best fit through OpenGL beside its Mitsuba render.
 
