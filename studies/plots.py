@@ -106,7 +106,7 @@ def plot_lobe(
         ticks = ticks[(ticks >= 0.0) & (ticks <= r_max)]
         tick_labels = [f"{t:g}" for t in ticks]
     outer = 1.05 * r_max
-    _lobe_grid(ax, outer, ticks[ticks > 0], tick_labels, ticks)
+    _lobe_grid(ax, outer, ticks, tick_labels)
     ax.plot([-outer * math.sin(math.radians(theta_i_deg)), 0.0],
             [outer * math.cos(math.radians(theta_i_deg)), 0.0],
             color="0.55", linewidth=1.0, zorder=1)  # fmt: skip
@@ -131,15 +131,16 @@ def plot_lobe(
 LOBE_SPOKES_DEG = (-90, -60, -30, 0, 30, 60, 90)
 
 
-def _lobe_grid(ax, outer: float, arcs: np.ndarray, tick_labels: Sequence[str],
-               ticks: np.ndarray) -> None:  # fmt: skip
-    """The half disc of `plot_lobe`: grey arcs at radii `arcs` and spokes, as one collection;
-    the black rim and baseline; the spokes' angle labels and the radial tick labels (on the
-    left half of the baseline, as radii)."""
+def _lobe_grid(ax, outer: float, ticks: np.ndarray, tick_labels: Sequence[str]) -> None:
+    """The half disc of `plot_lobe` (radius `outer`): grey arcs at the radial `ticks` and
+    spokes, as one collection; the black rim and baseline; the spokes' angle labels and the
+    tick labels (under the left half of the baseline, at their radii)."""
     from matplotlib.collections import LineCollection
 
     half = np.linspace(-np.pi / 2, np.pi / 2, 91)
-    segments = [np.column_stack([r * np.sin(half), r * np.cos(half)]) for r in arcs if r < outer]
+    segments = [
+        np.column_stack([r * np.sin(half), r * np.cos(half)]) for r in ticks if 0 < r < outer
+    ]
     for spoke in np.radians(LOBE_SPOKES_DEG[1:-1]):
         segments.append(np.array([[0.0, 0.0], [outer * np.sin(spoke), outer * np.cos(spoke)]]))
     ax.add_collection(LineCollection(segments, colors="0.75", linewidths=0.8, zorder=0))
