@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from brdf.outputs import prepare_output_dir, safe_file_name
+from brdf.outputs import prepare_output_dir, safe_file_name, write_figure_png
 
 from .raster import RasterOptions, rasterize
 
@@ -52,12 +52,6 @@ def comparison_figure(raster: np.ndarray, mitsuba: np.ndarray, errors: Mapping, 
     ]  # fmt: skip
     bar = ColourBar("inferno", norm, "|error| (linear)", row=0)
     return image_grid_figure([row], title=title, colour_bar=bar)
-
-
-def _save(fig, path: Path, force: bool) -> None:
-    from brdf.outputs import write_figure_png
-
-    write_figure_png(fig, path, force=force)
 
 
 def raster_records(
@@ -138,6 +132,6 @@ def _compare(scene_name, record, image, options, spp, seed, folder, tag, force, 
     errors = {"rmse": e["rmse"], "psnr": psnr, "relative_l2": e["relative_l2"], "peak": e["peak"]}
     title = f"{record.get('material')} / {model} - {scene_name}, {tag} ({spp} spp Mitsuba)"
     figure = Path(f"{stem}.{tag}.compare.png")
-    _save(comparison_figure(image, mitsuba, errors, title), figure, force)
+    write_figure_png(comparison_figure(image, mitsuba, errors, title), figure, force=force)
     paths += [Path(f"{stem}.mitsuba.exr"), Path(f"{stem}.mitsuba.png"), figure]
     return {**errors, "spp": int(spp), "seed": int(seed), "mitsuba_s": round(seconds, 4)}

@@ -40,7 +40,13 @@ from pathlib import Path
 
 from brdf.checks import check_stride
 from brdf.errors import InvalidParameterError
-from brdf.outputs import json_number, prepare_output_dir, safe_file_name, write_text_atomic
+from brdf.outputs import (
+    json_number,
+    prepare_output_dir,
+    safe_file_name,
+    write_figure_png,
+    write_text_atomic,
+)
 from brdf.registry import DEFAULT_MODELS, get_model
 from fitting import FitOptions, fit_many, write_tables
 from fitting.tables import params_rows
@@ -57,7 +63,7 @@ from scenes import (
 
 from . import plots
 from .page import Table, to_html, to_markdown
-from .report_figures import lobe_figure, save_figure, slice_figure
+from .report_figures import lobe_figure, slice_figure
 from .report_model import (
     DEFAULT_MATERIALS,
     DEFAULT_REPORT_SETTINGS,
@@ -219,7 +225,7 @@ def _report_material(spec: str, plan: ReportPlan, out: Path, bar, drawer) -> Cal
         )  # fmt: skip
         for kind, figure in (("lobes", lobes), ("slices", slices)):
             path = figure_dir / f"{safe_file_name(name)}.{kind}.png"
-            save_figure(figure, path)
+            write_figure_png(figure, path)
             figures[kind] = path.relative_to(out).as_posix()
 
     def rendering() -> None:
@@ -280,7 +286,7 @@ def _real_time(name: str, fits, plan: ReportPlan, comparison, out: Path, figures
         figure = comparison_figure(raster.image, mitsuba,
                                    {**errors, "psnr": json_number(errors["psnr"])},
                                    f"{name} - {model} in {scene}: OpenGL | Mitsuba")  # fmt: skip
-        save_figure(figure, path)
+        write_figure_png(figure, path)
         figures[f"realtime:{scene}"] = path.relative_to(out).as_posix()
 
     draw(write)

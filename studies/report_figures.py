@@ -5,20 +5,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 
 from brdf.errors import InvalidParameterError
-from brdf.outputs import write_figure_png
 from fitting.metrics import DEFAULT_GRAZING_CUTOFF_DEG
 
 from . import plots
 from .report_model import LOBE_SCALES, SLICE_PHI_D_INDEX, evaluate_model
-
-
-def save_figure(fig, path: Path) -> None:
-    write_figure_png(fig, path)
 
 
 def lobe_figure(table, fits: Sequence, *, scale: str = "both", title: str = ""):
