@@ -103,9 +103,6 @@ def physical_radiance(
     model_name: str, params: Mapping[str, object], view: SphereView, lights: Sequence
 ) -> np.ndarray:
     """Radiance (N, 3) towards the camera at the view's points, float64."""
-    import jax
-    import jax.numpy as jnp
-
     model = get_model(model_name)
     p = model.validate(params)
     n = view.normals
@@ -124,8 +121,6 @@ def physical_radiance(
             continue
         d, scale = incident(light, view.positions)
         wi = _local(d, t, b, n)
-        with jax.enable_x64(True):
-            jp = {k: jnp.asarray(val, dtype=jnp.float64) for k, val in p.items()}
-            f = np.asarray(model.eval(jp, jnp.asarray(wi), jnp.asarray(wo)), dtype=np.float64)
+        f = model.evaluate(p, wi, wo)
         total += f * scale * np.maximum(wi[:, 2:3], 0.0)
     return total

@@ -15,6 +15,9 @@ import numpy as np
 
 from brdf.errors import InvalidParameterError
 
+MISSING_COLOUR = (153, 153, 153)
+"""The colour of a value that is not finite (a missing cell)."""
+
 MIN_PANEL_PX = 160
 """Images smaller than this (their larger side, pixels) are magnified by an integer factor."""
 
@@ -56,7 +59,7 @@ class ColourBar:
     extend: str = "neither"
 
 
-def heat_pixels(values: np.ndarray, cmap: str, norm, *, bad=(153, 153, 153)) -> np.ndarray:
+def heat_pixels(values: np.ndarray, cmap: str, norm, *, bad=MISSING_COLOUR) -> np.ndarray:
     """(H, W) values through colour map `cmap` on `norm` (clipped): (H, W, 3) uint8, with
     colour `bad` where a value is not finite."""
     import matplotlib

@@ -104,16 +104,12 @@ def synthesize_bench_table(
     Each cell holds f_r at its centre direction pair times (1 + noise * N(0, 1)) (seeded),
     clipped at 0; cells below the horizon are missing.
     """
-    import jax
-    import jax.numpy as jnp
-
     if not (0.0 <= noise < 1.0):
         raise InvalidParameterError(f"noise must be in [0, 1), got {noise}")
     model = get_model("blinn-phong")
     checked = model.validate(params)
     wi, wo = (a.reshape(-1, 3) for a in grid_directions("centre"))
-    with jax.enable_x64(True):
-        values = np.array(model.eval({k: jnp.asarray(v) for k, v in checked.items()}, wi, wo))
+    values = np.array(model.evaluate(checked, wi, wo))  # a copy: written below
     if noise > 0:
         values *= 1.0 + noise * np.random.default_rng(seed).standard_normal(values.shape)
     values = np.maximum(values, 0.0)

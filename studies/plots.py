@@ -186,7 +186,6 @@ def slice_norm(
 SLICE_THETA_H_TICKS_DEG = (0.0, 2.0, 10.0, 30.0, 60.0, 90.0)
 SLICE_THETA_D_TICKS_DEG = (0.0, 30.0, 60.0, 90.0)
 REGION_COLOUR = (0, 255, 255)
-MISSING_COLOUR = (153, 153, 153)
 
 
 def slice_pixels(
@@ -210,7 +209,7 @@ def slice_pixels(
         raise InvalidParameterError(f"slice image must be 2-D, got shape {image.shape}")
     if isinstance(norm, mcolors.LogNorm):
         image = np.where(np.isfinite(image), np.maximum(image, norm.vmin), np.nan)
-    pixels = heat_pixels(_cells(image), cmap, norm, bad=MISSING_COLOUR)
+    pixels = heat_pixels(_cells(image), cmap, norm)
     if region is not None and np.any(region) and not np.all(region):
         inside = _cells(np.asarray(region, dtype=bool))
         padded = np.pad(inside, 1, mode="edge")

@@ -8,6 +8,7 @@ from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 
 from brdf import MODELS, InvalidParameterError
+from scenes.image_grid import MISSING_COLOUR
 from studies import plots
 from studies.report_model import evaluate_model
 
@@ -70,7 +71,7 @@ def test_slice_pixels_put_theta_h_zero_at_the_bottom_and_mark_missing_and_region
     region[:45, :45] = True
     pixels = plots.slice_pixels(image, norm=plots.slice_norm([image]), region=region)
     assert pixels.shape == (180, 180, 3) and pixels.dtype == np.uint8
-    assert tuple(pixels[0, -1]) == plots.MISSING_COLOUR == tuple(pixels[1, -2])
+    assert tuple(pixels[0, -1]) == MISSING_COLOUR == tuple(pixels[1, -2])
     cyan = np.all(pixels == plots.REGION_COLOUR, axis=-1)
     assert cyan[179 - 89, 10] and cyan[170, 89] and not cyan[150, 40] and not cyan[20, 120]
     top_of_scale = tuple(pixels[179, 100])  # theta_h bin 0, outside the region
