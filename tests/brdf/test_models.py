@@ -104,7 +104,7 @@ def directional_albedo(
     wi = np.broadcast_to([np.sin(theta_i), 0.0, np.cos(theta_i)], wo.shape)
     if view_side:
         wi, wo = wo, wi
-    f = np.asarray(model.eval(as_jax(params), jnp.asarray(wi), jnp.asarray(wo)))
+    f = model.evaluate(params, wi, wo)  # one compiled call (op by op: seconds each)
     d_omega = np.sin(t) * (np.pi / 2 / n_theta) * (2 * np.pi / n_phi)
     return np.sum(f * (np.cos(t) * d_omega)[..., None], axis=(0, 1))
 
