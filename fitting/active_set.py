@@ -1,9 +1,11 @@
-"""The active-set step: bound optima of bounded shape parameters (f0 = 1 for a metal).
+"""The active-set step: bound optima of bounded shape parameters, or of one channel of a
+colour parameter (f0's red channel = 1 for a metal).
 
 Through the sine transforms a bound optimum has a vanishing Jacobian column, so
-Gauss-Newton-type searches creep towards it; `search` holds such parameters at their bounds
-and re-solves the others, accepting the held solution only when it satisfies the KKT
-condition of the bounded problem.
+Gauss-Newton-type searches creep towards it; `search` holds such parameters or channels at
+their bounds and re-solves the others, accepting the held solution only when it satisfies
+the KKT condition of the bounded problem. It also ends a start early that is far behind an
+earlier one.
 """
 
 from __future__ import annotations
@@ -23,45 +25,62 @@ bounded parameter sits at its bound, the active-set step takes over."""
 BOUND_WINDOW = 0.25
 """A bounded parameter is a candidate for the active set when its position s in [0, 1]
 along the transform's range (see `transforms`) is within this distance of 0 or 1."""
+ABANDON_FACTOR = 10.0
+"""A start still unconverged after its probe, at a loss above this multiple of an earlier
+start's, ends there (on the two-lobe recovery table a start stuck at 570 times the best loss
+took 32 s of the fit's 49 s)."""
+CHANNELS = "RGB"
 
 
 def _succeeded(out: Mapping) -> bool:
     return solve_outcome(out["result"])[0] == "successful"
 
 
-def _near_bounds(problem: Problem, out: Mapping, transforms: Mapping) -> dict[str, tuple]:
-    """Searched bounded parameters near (within BOUND_WINDOW of) an end of their range:
-    name -> (bound value, +1 for the upper end or -1 for the lower end, distance in s)."""
+def _near_bounds(problem: Problem, out: Mapping, transforms: Mapping) -> dict[tuple, tuple]:
+    """Searched bounded parameters, or channels of one (f0's red), near (within
+    BOUND_WINDOW of) an end of their range: (name, channel index or None) -> (bound value,
+    +1 for the upper end or -1 for the lower end, distance in s)."""
     found = {}
     for name in problem.search_names:
         t = transforms[name]
-        u = np.asarray(out["u"][name], dtype=np.float64)
-        if t.kind == "softplus" or u.ndim:
+        if t.kind == "softplus":
             continue
-        s = 0.5 * (1.0 + math.sin(float(u)))
-        if s >= 1.0 - BOUND_WINDOW:
-            found[name] = (t.upper, 1, 1.0 - s)
-        elif s <= BOUND_WINDOW:
-            found[name] = (t.lower, -1, s)
+        u = np.asarray(out["u"][name], dtype=np.float64)
+        for channel in range(u.size) if u.ndim else (None,):
+            s = 0.5 * (1.0 + math.sin(float(u.flat[channel or 0])))
+            if s >= 1.0 - BOUND_WINDOW:
+                found[name, channel] = (t.upper, 1, 1.0 - s)
+            elif s <= BOUND_WINDOW:
+                found[name, channel] = (t.lower, -1, s)
     return found
 
 
 def search(
-    problem: Problem, u0: dict, arrays: dict, transforms: Mapping, dtype, run, floor: float
+    problem: Problem,
+    u0: dict,
+    arrays: dict,
+    transforms: Mapping,
+    dtype,
+    run,
+    floor: float,
+    best_loss: float = math.inf,
 ) -> dict:
     """One start's search for `problem`, with an active-set step for bound optima.
 
     The search runs at most PROBE_STEPS steps, then (unless converged) the rest of
     max_steps. (Through the sine transforms a bound optimum has a vanishing Jacobian
     column, so Gauss-Newton-type searches creep towards it.) Whenever a phase ends
-    unconverged with bounded parameters near their bounds, those are held at the bounds and
-    the others re-solved (at most PROBE_STEPS steps: near the bounded optimum that solve
-    converges in a few); the held solution is accepted when that solve converges, the loss
-    gradient at each held bound points out of the range (the KKT condition of the bounded
-    problem) and the loss is no higher than the free search's. It is then a converged
-    optimum of the bounded problem, reported with the held names; otherwise the free
-    search goes on. A held solution whose loss is at most `floor` (rounding level: an exact
+    unconverged with bounded parameters, or channels of one, near their bounds, those are
+    held at the bounds and the others re-solved (at most PROBE_STEPS steps: near the
+    bounded optimum that solve converges in a few); the held solution is accepted when that
+    solve converges, the loss gradient at each held bound points out of the range (the KKT
+    condition of the bounded problem) and the loss is no higher than the free search's. It
+    is then a converged optimum of the bounded problem, reported with the held names;
+    otherwise the free search goes on. A held solution whose loss is at most `floor` (rounding level: an exact
     fit on the bound) passes the KKT check whatever the sign of its rounding-level gradient.
+    `best_loss`: the lowest loss an earlier start reached. A search that has not converged
+    after its probe and holds ends there when its loss is above ABANDON_FACTOR times that,
+    or when that is at most `floor` (an exact fit, which no start can better).
     """
     probe_steps = min(PROBE_STEPS, problem.max_steps)
     phases = [replace(problem, max_steps=probe_steps)]
@@ -81,37 +100,66 @@ def search(
             held = _held_search(phases[0], bounds, u, arrays, dtype, run)
             if held is None:
                 continue
-            gradient = {k: float(g) for k, g in held["bound_gradient"].items()}
+            gradient = _bound_gradients(held["bound_gradient"], bounds)
             exact = float(held["loss"]) <= floor
             outward = exact or all(side * -gradient[k] >= 0 for k, (_, side) in bounds.items())
             no_worse = float(held["loss"]) <= float(out["loss"]) * (1 + 1e-6) + 1e-300
             if _succeeded(held) and outward and no_worse:
-                notes = {
-                    k: _held_note(k, v, side, None if exact else gradient[k])
-                    for k, (v, side) in sorted(bounds.items())
-                }
+                notes = _held_notes(bounds, None if exact else gradient)
                 return {**held, "steps": steps + int(held["steps"]), "held": notes}
+        if best_loss <= floor or float(out["loss"]) > ABANDON_FACTOR * best_loss:
+            break
     return {**out, "steps": steps}
 
 
-def _held_note(name: str, value: float, side: int, gradient: float | None) -> str:
-    """The status note of a parameter held on its bound (gradient None: an exact fit)."""
-    why = (
-        "an exact fit on the bound"
-        if gradient is None
-        else f"active bound: d loss / d {name} = {gradient:.3g} points out of the range"
-    )
-    return f"{name} held at its {'upper' if side > 0 else 'lower'} bound {value:g} ({why})"
+def _bound_gradients(bound_gradient: Mapping, bounds: Mapping) -> dict[tuple, float]:
+    """d loss / d (each held value), keyed as `bounds`: (name, channel or None)."""
+    return {
+        (name, channel): float(
+            bound_gradient["fixed"][name]
+            if channel is None
+            else bound_gradient["held_channels"][name][channel]
+        )
+        for name, channel in bounds
+    }
+
+
+def _held_notes(bounds: Mapping, gradient: Mapping | None) -> dict[str, str]:
+    """name -> the status note of its held bound or channels (gradient None: an exact fit)."""
+    notes: dict[str, str] = {}
+    for (name, channel), (value, side) in sorted(
+        bounds.items(), key=lambda item: (item[0][0], -1 if item[0][1] is None else item[0][1])
+    ):
+        label = name if channel is None else f"{name}[{CHANNELS[channel]}]"
+        why = (
+            "an exact fit on the bound"
+            if gradient is None
+            else f"active bound: d loss / d {label} = {gradient[name, channel]:.3g} points out "
+            "of the range"
+        )
+        note = f"{label} held at its {'upper' if side > 0 else 'lower'} bound {value:g} ({why})"
+        notes[name] = f"{notes[name]}; {note}" if name in notes else note
+    return notes
 
 
 def _held_search(problem, bounds, u, arrays, dtype, run) -> dict | None:
-    """Search the parameters of `problem` other than `bounds` (name -> (value, side)),
-    which are held at their bound values; None if nothing would be left to search."""
-    held_problem = replace(problem, fixed=tuple(sorted(bounds)))
+    """Search the parameters of `problem` with `bounds` ((name, channel or None) -> (value,
+    side)) held at their bound values: a whole parameter leaves the search, a channel of
+    one is replaced by its bound through the data's "held_channels" and "held_mask" (its
+    column of the Jacobian is then zero); None if nothing would be left to search."""
+    whole = {name: value for (name, channel), (value, _) in bounds.items() if channel is None}
+    held_problem = replace(problem, fixed=tuple(sorted(whole)))
     if not held_problem.search_names:
         return None
-    held_arrays = {
-        **arrays,
-        "fixed": {k: np.asarray(v, dtype=dtype) for k, (v, _) in sorted(bounds.items())},
-    }
+    held_arrays = dict(arrays)
+    if whole:
+        held_arrays["fixed"] = {k: np.asarray(v, dtype=dtype) for k, v in sorted(whole.items())}
+    values, masks = {}, {}
+    for (name, channel), (value, _) in sorted(bounds.items(), key=lambda item: item[0][0]):
+        if channel is not None:
+            shape = np.shape(u[name])
+            values.setdefault(name, np.zeros(shape, dtype=dtype))[channel] = value
+            masks.setdefault(name, np.zeros(shape, dtype=bool))[channel] = True
+    if values:
+        held_arrays["held_channels"], held_arrays["held_mask"] = values, masks
     return run(held_problem, {k: u[k] for k in held_problem.search_names}, held_arrays)

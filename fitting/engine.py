@@ -7,9 +7,10 @@ How a fit runs (each step in its own module):
    share the lobe's features exactly.
 3. `solve`: variable projection (kd, ks in closed form, only the lobe shape searched) or a
    joint search through `transforms`, compiled once per problem and shapes; `active_set`
-   holds bounded parameters whose optimum is on a bound.
+   holds bounded parameters, or channels of one, whose optimum is on a bound.
 4. `starts`: the deterministic data-driven start plus `restarts` seeded ones; the best loss
-   is kept and `restarts_agreed` counts the starts that reached it. Large problems that
+   is kept and `restarts_agreed` counts the starts that reached it. A joint search still
+   unconverged after its probe, far behind an earlier start, ends there (`active_set`). Large problems that
    could not be merged search a regular subsample first, then the best start is polished
    on all rows.
 5. `result`: the status says what happened (converged, max_steps, failed, with notes).
@@ -123,15 +124,23 @@ def _starts(model: BRDFModel, rows: FitRows, first: Problem, options: FitOptions
 
 
 def _run_start(
-    start: Mapping, stages, arrays_per_stage, dtype, runner: _Runner, floor: float
+    start: Mapping,
+    stages,
+    arrays_per_stage,
+    dtype,
+    runner: _Runner,
+    floor: float,
+    best_loss: float = math.inf,
 ) -> _StartRun:
     """One start through every stage (stopping at the first stage that does not converge);
-    `floor`: the loss at rounding level (see `_best`)."""
+    `floor`: the loss at rounding level (see `_best`); `best_loss`: the lowest loss of an
+    earlier start (see `active_set.search`), in the last stage's metric."""
     transforms = model_transforms(stages[0].model)
     iterations = 0
     params = {k: np.asarray(v, dtype=np.float64) for k, v in start.items()}
     out: Mapping = {}
     for problem, arrays in zip(stages, arrays_per_stage, strict=True):
+        ahead = best_loss if problem is stages[-1] else math.inf
         u0 = {
             k: transforms[k].to_unconstrained(params[k]).astype(dtype) for k in problem.search_names
         }
@@ -140,7 +149,7 @@ def _run_start(
         else:
             out = search(
                 problem, u0, arrays, transforms, dtype,
-                lambda p, u, a: runner("solve", p, u, a), floor,
+                lambda p, u, a: runner("solve", p, u, a), floor, ahead,
             )  # fmt: skip
         iterations += int(out["steps"])
         params = {k: np.asarray(v, dtype=np.float64) for k, v in out["params"].items()}
@@ -219,10 +228,10 @@ def _fit_rows(
     search_arrays = arrays if thinning == 1 else arrays_for(rows.every(thinning), False)
     prepare_s = rows_s + time.perf_counter() - t_arrays
     floor = (1e-12 if options.x64 else 1e-6) * rows.energy
-    runs = [
-        _run_start(s, stages, search_arrays, dtype, runner, floor)
-        for s in _starts(model, rows, stages[0], options)
-    ]
+    runs: list[_StartRun] = []
+    for start in _starts(model, rows, stages[0], options):
+        best_loss = min((r.loss for r in runs if math.isfinite(r.loss)), default=math.inf)
+        runs.append(_run_start(start, stages, search_arrays, dtype, runner, floor, best_loss))
     best, agreed = _best(runs, floor)
     if thinning > 1 and agreed:
         polished = _run_start(best.params, stages, arrays, dtype, runner, floor)

@@ -138,8 +138,12 @@ def model_values(problem: Problem, params: Mapping, data: Mapping) -> jnp.ndarra
 
 
 def physical(transforms: Mapping[str, Transform], u: Mapping, data: Mapping) -> dict:
-    """Physical parameters of the searched `u`, plus those held fixed in `data`."""
-    return {**{k: transforms[k].to_physical(v) for k, v in u.items()}, **data.get("fixed", {})}
+    """Physical parameters of the searched `u`, plus those held fixed in `data` ("fixed":
+    whole parameters; "held_channels" where "held_mask" is set: channels of one)."""
+    params = {k: transforms[k].to_physical(v) for k, v in u.items()}
+    for k, mask in data.get("held_mask", {}).items():
+        params[k] = jnp.where(mask, data["held_channels"][k], params[k])
+    return {**params, **data.get("fixed", {})}
 
 
 def residual_fn(problem: Problem):
@@ -221,13 +225,14 @@ def _solve(u0: dict, data: dict, problem: Problem) -> dict:
     else:
         u, steps, result = u0, jnp.asarray(0), optx.RESULTS.successful
     bound_gradient = {}
-    if problem.fixed:  # d loss / d (each held parameter), for the KKT check
+    held = {k: data[k] for k in ("fixed", "held_channels") if k in data}
+    if held:  # d loss / d (each held value), for the KKT check
 
-        def loss_of_fixed(values):
-            r = residual(u, {**data, "fixed": values})
+        def loss_of_held(values):
+            r = residual(u, {**data, **values})
             return jnp.sum(r * r)
 
-        bound_gradient = jax.grad(loss_of_fixed)(data["fixed"])
+        bound_gradient = jax.grad(loss_of_held)(held)
     params, loss, rmse, rel = losses(problem, physical(transforms, u, data), data)
     return {
         "u": u,
