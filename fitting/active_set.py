@@ -36,16 +36,19 @@ def _succeeded(out: Mapping) -> bool:
     return solve_outcome(out["result"])[0] == "successful"
 
 
-def _near_bounds(problem: Problem, out: Mapping, transforms: Mapping) -> dict[tuple, tuple]:
-    """Searched bounded parameters, or channels of one (f0's red), near (within
-    BOUND_WINDOW of) an end of their range: (name, channel index or None) -> (bound value,
-    +1 for the upper end or -1 for the lower end, distance in s)."""
+def _near_bounds(
+    problem: Problem, out: Mapping, transforms: Mapping, channels: bool
+) -> dict[tuple, tuple]:
+    """Searched bounded parameters near (within BOUND_WINDOW of) an end of their range, and
+    with `channels` the channels of colour parameters so near (f0's red): (name, channel
+    index or None) -> (bound value, +1 for the upper end or -1 for the lower end, distance
+    in s)."""
     found = {}
     for name in problem.search_names:
         t = transforms[name]
-        if t.kind == "softplus":
-            continue
         u = np.asarray(out["u"][name], dtype=np.float64)
+        if t.kind == "softplus" or (u.ndim and not channels):
+            continue
         for channel in range(u.size) if u.ndim else (None,):
             s = 0.5 * (1.0 + math.sin(float(u.flat[channel or 0])))
             if s >= 1.0 - BOUND_WINDOW:
@@ -70,13 +73,14 @@ def search(
     The search runs at most PROBE_STEPS steps, then (unless converged) the rest of
     max_steps. (Through the sine transforms a bound optimum has a vanishing Jacobian
     column, so Gauss-Newton-type searches creep towards it.) Whenever a phase ends
-    unconverged with bounded parameters, or channels of one, near their bounds, those are
-    held at the bounds and the others re-solved (at most PROBE_STEPS steps: near the
-    bounded optimum that solve converges in a few); the held solution is accepted when that
-    solve converges, the loss gradient at each held bound points out of the range (the KKT
-    condition of the bounded problem) and the loss is no higher than the free search's. It
-    is then a converged optimum of the bounded problem, reported with the held names;
-    otherwise the free search goes on. A held solution whose loss is at most `floor` (rounding level: an exact
+    unconverged with bounded parameters near their bounds (after the probe also channels
+    of a colour parameter near theirs), those are held at the bounds and the others
+    re-solved (at most PROBE_STEPS steps: near the bounded optimum that solve
+    converges in a few); the held solution is accepted when that solve converges, the loss
+    gradient at each held bound points out of the range (the KKT condition of the bounded
+    problem) and the loss is no higher than the free search's. It is then a converged
+    optimum of the bounded problem, reported with the held names; otherwise the free
+    search goes on. A held solution whose loss is at most `floor` (rounding level: an exact
     fit on the bound) passes the KKT check whatever the sign of its rounding-level gradient.
     `best_loss`: the lowest loss an earlier start reached. A search that has not converged
     after its probe and holds ends there when its loss is above ABANDON_FACTOR times that,
@@ -93,7 +97,7 @@ def search(
         u = out["u"]
         if _succeeded(out):
             break
-        near = _near_bounds(problem, out, transforms)
+        near = _near_bounds(problem, out, transforms, channels=phase is phases[0])
         order = sorted(near, key=lambda k: near[k][2])  # closest to its bound first
         for count in range(1, len(order) + 1):
             bounds = {k: near[k][:2] for k in order[:count]}
@@ -155,7 +159,7 @@ def _held_search(problem, bounds, u, arrays, dtype, run) -> dict | None:
     if whole:
         held_arrays["fixed"] = {k: np.asarray(v, dtype=dtype) for k, v in sorted(whole.items())}
     values, masks = {}, {}
-    for (name, channel), (value, _) in sorted(bounds.items(), key=lambda item: item[0][0]):
+    for (name, channel), (value, _) in bounds.items():
         if channel is not None:
             shape = np.shape(u[name])
             values.setdefault(name, np.zeros(shape, dtype=dtype))[channel] = value

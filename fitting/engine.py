@@ -10,9 +10,9 @@ How a fit runs (each step in its own module):
    holds bounded parameters, or channels of one, whose optimum is on a bound.
 4. `starts`: the deterministic data-driven start plus `restarts` seeded ones; the best loss
    is kept and `restarts_agreed` counts the starts that reached it. A joint search still
-   unconverged after its probe, far behind an earlier start, ends there (`active_set`). Large problems that
-   could not be merged search a regular subsample first, then the best start is polished
-   on all rows.
+   unconverged after its probe, far behind an earlier start, ends there (`active_set`).
+   Large problems that could not be merged search a regular subsample first, then the best
+   start is polished on all rows.
 5. `result`: the status says what happened (converged, max_steps, failed, with notes).
 
 The engine takes data already resolved (`Samples` or a `MERLTable`); catalog names and
