@@ -34,6 +34,7 @@ from brdf.heap import release_free_memory
 
 from .active_set import search
 from .metrics import is_linear
+from .newton import is_power_search
 from .options import FitOptions
 from .prepare import FitRows, fit_rows, solver_arrays, solver_rows
 from .problem import Problem
@@ -47,6 +48,11 @@ AGREEMENT_RTOL = 1e-4
 """Starts whose final loss is within this relative distance of the best one 'agree'."""
 SEARCH_ROWS = 32768
 """Problems with more solver rows than this search on a regular subsample first."""
+POWER_SEARCH_ROWS = 8192
+"""The same for a power lobe's exponent (Phong on the full grid), whose passes are cheap and
+whose starts cost mostly their search: from this subsample's answer the polish still takes
+one pass over all rows (two or three for the fabrics), and a full-grid Phong fit of the
+bench table takes 53 to 61 ms instead of 59 to 68 (the same loss to 1e-14)."""
 
 
 def as_samples(data: Samples | MERLTable) -> Samples:
@@ -222,9 +228,10 @@ def _fit_rows(
     t_arrays = time.perf_counter()
     arrays = arrays_for(rows, options.compress)
     thinning = 1
-    if solver_rows(arrays[0]) > SEARCH_ROWS:
-        thinning = math.ceil(len(rows) / SEARCH_ROWS)
-    # Rows that do not merge (more rows than SEARCH_ROWS left) have no subsample that does.
+    search_rows = POWER_SEARCH_ROWS if is_power_search(stages[0]) else SEARCH_ROWS
+    if solver_rows(arrays[0]) > search_rows:
+        thinning = math.ceil(len(rows) / search_rows)
+    # Rows that do not merge (more rows than search_rows left) have no subsample that does.
     search_arrays = arrays if thinning == 1 else arrays_for(rows.every(thinning), False)
     prepare_s = rows_s + time.perf_counter() - t_arrays
     floor = (1e-12 if options.x64 else 1e-6) * rows.energy

@@ -55,6 +55,17 @@ EXACT_SUM_RTOL = 1e-6
 """Below this fraction of the data's energy the final loss is summed from the residual."""
 
 
+def is_power_search(problem: Problem) -> bool:
+    """Whether the search is a power lobe's exponent alone, on the lobe's moments."""
+    form = problem.form
+    return (
+        problem.projection
+        and form is not None
+        and form.power_scale is not None
+        and problem.search_names == ("exponent",)
+    )
+
+
 def _loss_derivatives(problem: Problem, data: dict):
     """(derivatives, final) of the projected loss.
 
@@ -63,7 +74,7 @@ def _loss_derivatives(problem: Problem, data: dict):
     Newton step from u may be off (0: from a pass over the rows at u; see
     `fitting.lobe_sums.power_loss_derivatives`); final: (expansion at u_a, u_a, u) -> (the
     closed-form coefficients, L) at u near u_a, from no pass (None: sum the residual)."""
-    if problem.form.power_scale is not None and problem.search_names == ("exponent",):
+    if is_power_search(problem):
         return power_loss_derivatives(problem, data)
     pass_derivatives, final = (
         _column_loss_derivatives if problem.form.n_columns > 2 else _pass_loss_derivatives
