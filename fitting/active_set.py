@@ -27,8 +27,8 @@ BOUND_WINDOW = 0.25
 along the transform's range (see `transforms`) is within this distance of 0 or 1."""
 ABANDON_FACTOR = 10.0
 """A start still unconverged after its probe, at a loss above this multiple of an earlier
-start's, ends there (on the two-lobe recovery table a start stuck at 570 times the best loss
-took 32 s of the fit's 49 s)."""
+start's, ends there, before any hold (on the two-lobe recovery table a start stuck at 570
+times the best loss took 32 s of the fit's 49 s)."""
 CHANNELS = "RGB"
 
 
@@ -82,9 +82,12 @@ def search(
     optimum of the bounded problem, reported with the held names; otherwise the free
     search goes on. A held solution whose loss is at most `floor` (rounding level: an exact
     fit on the bound) passes the KKT check whatever the sign of its rounding-level gradient.
-    `best_loss`: the lowest loss an earlier start reached. A search that has not converged
-    after its probe and holds ends there when its loss is above ABANDON_FACTOR times that,
-    or when that is at most `floor` (an exact fit, which no start can better).
+    The sets held are the closest one, then the two closest, and so on; the first whose
+    solve converges and is rejected ends them (every larger set keeps that wrong hold).
+    `best_loss`: the lowest loss an earlier start reached. A phase that ends unconverged
+    ends the search, before any hold, at an exact fit (loss at most `floor`), at a loss
+    above ABANDON_FACTOR times `best_loss`, or when `best_loss` is at most `floor` (an
+    exact fit, which no start can better).
     """
     probe_steps = min(PROBE_STEPS, problem.max_steps)
     phases = [replace(problem, max_steps=probe_steps)]
@@ -95,7 +98,10 @@ def search(
         out = run(phase, u, arrays)
         steps += int(out["steps"])
         u = out["u"]
-        if _succeeded(out):
+        loss = float(out["loss"])
+        if _succeeded(out) or loss <= floor:  # converged, or an exact fit (rounding level)
+            break
+        if best_loss <= floor or loss > ABANDON_FACTOR * best_loss:
             break
         near = _near_bounds(problem, out, transforms, channels=phase is phases[0])
         order = sorted(near, key=lambda k: near[k][2])  # closest to its bound first
@@ -107,12 +113,12 @@ def search(
             gradient = _bound_gradients(held["bound_gradient"], bounds)
             exact = float(held["loss"]) <= floor
             outward = exact or all(side * -gradient[k] >= 0 for k, (_, side) in bounds.items())
-            no_worse = float(held["loss"]) <= float(out["loss"]) * (1 + 1e-6) + 1e-300
+            no_worse = float(held["loss"]) <= loss * (1 + 1e-6) + 1e-300
             if _succeeded(held) and outward and no_worse:
                 notes = _held_notes(bounds, None if exact else gradient)
                 return {**held, "steps": steps + int(held["steps"]), "held": notes}
-        if best_loss <= floor or float(out["loss"]) > ABANDON_FACTOR * best_loss:
-            break
+            if _succeeded(held):  # a wrong hold, which every larger set keeps
+                break
     return {**out, "steps": steps}
 
 

@@ -51,30 +51,54 @@ def test_held_notes_name_each_channel_and_its_gradient():
     }
 
 
-def _unconverged_search(best_loss: float) -> list:
-    """The phases a search runs when every solve stops at its step budget, at loss 1, away
-    from any bound (a stand-in solver: no compile), an earlier start having reached
-    `best_loss` (the floor: 1e-12); returns their step budgets."""
+def _stand_in_search(best_loss: float, free_loss: float = 1.0, near: bool = False) -> list:
+    """The solves a search runs when every solve stops at its step budget (a stand-in
+    solver: no compile), the free ones at `free_loss`, away from any bound or (`near`) with
+    f0's three channels near their upper bound, a held solve converging at loss 2 (worse
+    than the free search: rejected), an earlier start having reached `best_loss` (the floor:
+    1e-12); returns (step budget, the held channels or None) for each solve."""
     model = get_model("ggx")
     problem = _stages(model, FitOptions(projection=False))[0]
     transforms = model_transforms(model)
     u0 = {k: np.zeros(model.parameter(k).shape) for k in problem.search_names}  # mid-range
-    budgets = []
+    if near:
+        u0["f0"] = np.array([1.40, 1.45, 1.50])  # s within 0.01 of 1
+    solves = []
 
     def run(phase, u, arrays):
-        budgets.append(phase.max_steps)
-        return {"u": u, "loss": 1.0, "steps": phase.max_steps,
-                "result": optx.RESULTS.max_steps_reached}  # fmt: skip
+        held = arrays.get("held_mask")
+        solves.append((phase.max_steps, None if held is None else held["f0"].tolist()))
+        if held is None:
+            return {"u": u, "loss": free_loss, "steps": phase.max_steps,
+                    "result": optx.RESULTS.max_steps_reached}  # fmt: skip
+        gradient = {"fixed": {}, "held_channels": {"f0": np.zeros(3)}}
+        return {"u": u, "loss": 2.0, "steps": 5, "result": optx.RESULTS.successful,
+                "bound_gradient": gradient}  # fmt: skip
 
     out = search(problem, u0, {}, transforms, np.float64, run, 1e-12, best_loss)
-    assert out["steps"] == sum(budgets)
-    return budgets
+    assert out["steps"] == sum(budget for budget, held in solves if held is None)
+    assert out["loss"] == free_loss
+    return solves
 
 
 def test_a_start_far_behind_an_earlier_one_ends_after_its_probe():
     """An earlier exact fit (loss at most the floor) or a loss below 1 / ABANDON_FACTOR ends
     an unconverged search after its probe; otherwise it runs to max_steps."""
+    rest = DEFAULT_MAX_STEPS - PROBE_STEPS
     for ahead in (1e-13, 0.99 / ABANDON_FACTOR):
-        assert _unconverged_search(ahead) == [PROBE_STEPS]
+        assert _stand_in_search(ahead) == [(PROBE_STEPS, None)]
+        assert _stand_in_search(ahead, near=True) == [(PROBE_STEPS, None)]  # no hold either
     for ahead in (math.inf, 1.01 / ABANDON_FACTOR, 2.0):
-        assert _unconverged_search(ahead) == [PROBE_STEPS, DEFAULT_MAX_STEPS - PROBE_STEPS]
+        assert _stand_in_search(ahead) == [(PROBE_STEPS, None), (rest, None)]
+
+
+def test_an_exact_fit_ends_the_search_before_any_hold():
+    assert _stand_in_search(math.inf, free_loss=1e-13, near=True) == [(PROBE_STEPS, None)]
+
+
+def test_a_converged_wrong_hold_ends_the_larger_sets():
+    """f0's three channels are near their bound; holding the closest (blue) converges to a
+    higher loss, so the sets that also hold green and red are not tried."""
+    rest = DEFAULT_MAX_STEPS - PROBE_STEPS
+    held_blue = (PROBE_STEPS, [False, False, True])
+    assert _stand_in_search(math.inf, near=True) == [(PROBE_STEPS, None), held_blue, (rest, None)]
