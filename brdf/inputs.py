@@ -27,11 +27,12 @@ import zipfile
 import zlib
 from collections.abc import Iterator
 from pathlib import Path
-from typing import BinaryIO
-
-import numpy as np
+from typing import TYPE_CHECKING, BinaryIO
 
 from .errors import BRDFError, DataFormatError
+
+if TYPE_CHECKING:
+    import numpy as np
 
 MAX_JSON_BYTES = 16 * 1024 * 1024
 """Largest JSON file (sidecar, BSDF JSON) read, in bytes."""
@@ -217,6 +218,8 @@ def read_json_file(
 
 def _read_member(raw: bytes, where: str) -> np.ndarray:
     """One `.npy` member's array; header, dtype and size checked before any allocation."""
+    import numpy as np  # here, so that checking a path or a name does not load numpy
+
     handle = io.BytesIO(raw)
     if not raw.startswith(_NPY_MAGIC):
         raise DataFormatError(f"{where}: not a .npy array")

@@ -55,13 +55,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from brdf import parse_model_list
+
+    models = parse_model_list(args.models)  # before JAX loads
     from brdf.outputs import write_text_atomic
     from fitting import FitOptions, enable_compilation_cache
     from studies.bench import bench_markdown, run_bench, synthesize_bench_table
     from studies.bench_catalog import catalog_markdown, run_catalog_bench
     from studies.bench_pair import PAIR, pair_line, run_pairs
 
-    models = parse_model_list(args.models)
     stride = args.stride if args.stride is not None else (QUICK_STRIDE if args.quick else 1)
     repeats = args.repeats if args.repeats is not None else (1 if args.quick else 3)
     enable_compilation_cache(args.cache_dir)

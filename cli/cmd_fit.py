@@ -43,8 +43,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from brdf import DEFAULT_MODELS, check_output_dir, parse_model_list
-    from fitting import enable_compilation_cache, params_markdown, write_tables
     from scenes.catalog import CATALOG
+    from scenes.specs import check_data_spec
 
     specs = list(args.data)
     if args.catalog:
@@ -53,8 +53,6 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidParameterError("no DATA given (name files or materials, or use --catalog)")
     if args.select and not args.scene:
         raise InvalidParameterError("--select needs --scene")
-    from scenes.sources import check_data_spec
-
     for spec in specs:  # every name and file checked before the first fit
         check_data_spec(spec)
     models = parse_model_list(args.models or ",".join(DEFAULT_MODELS))
@@ -69,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
         from studies.selection import parse_tolerance
 
         parse_tolerance(args.tolerance)  # checked before any work
+    from fitting import enable_compilation_cache, params_markdown, write_tables
+
     enable_compilation_cache()
     datasets = _datasets(specs, args)
     if args.scene:

@@ -90,10 +90,6 @@ def _pairs(images, scene) -> list[tuple[str, str]]:
 
 def run(args: argparse.Namespace) -> int:
     from brdf import DEFAULT_MODELS, check_name, parse_model_list
-    from brdf.outputs import prepare_output_dir, write_image_png
-    from fitting import enable_compilation_cache, params_markdown, write_tables
-    from scenes.diff_render import RenderFitSettings
-    from studies.image_fit import IMAGE_GRAZING_CUTOFF_DEG, ImageFitSettings, fit_images
 
     models = parse_model_list(args.models or ",".join(DEFAULT_MODELS))
     material = check_name(args.material, "--material", error=InvalidParameterError)
@@ -101,6 +97,11 @@ def run(args: argparse.Namespace) -> int:
     white = None
     if args.white_reference:
         white = _pairs([args.white_reference], args.scene or pairs[0][1])[0]
+    from brdf.outputs import prepare_output_dir, write_image_png  # after the cheap checks
+    from fitting import enable_compilation_cache, params_markdown, write_tables
+    from scenes.diff_render import RenderFitSettings
+    from studies.image_fit import IMAGE_GRAZING_CUTOFF_DEG, ImageFitSettings, fit_images
+
     fit_options = options.fit_options(args, grazing_default=IMAGE_GRAZING_CUTOFF_DEG)
     render = RenderFitSettings(steps=args.steps, spp=args.spp, seed=args.seed,
                                progress=False if args.quiet else None)  # fmt: skip

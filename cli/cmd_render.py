@@ -37,14 +37,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from brdf import check_output_dir
     from brdf.registry import parse_model_list
-    from fitting import read_params
-    from scenes import DEFAULT_SCENE, compare
+    from fitting.tables import read_params
+    from scenes.specs import check_reference
 
     models = [m.name for m in parse_model_list(args.models)] if args.models else None
     check_output_dir(args.out_dir)
+    check_reference(args.reference)
+    records = read_params(args.fit)  # before JAX, Mitsuba and matplotlib load
+    from scenes import DEFAULT_SCENE, compare
+
     result = compare(
         args.reference,
-        read_params(args.fit),
+        records,
         args.scene or [DEFAULT_SCENE],
         models=models,
         settings=options.render_settings(args),

@@ -51,9 +51,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from brdf import check_output_dir
     from brdf.registry import parse_model_list
-    from fitting import enable_compilation_cache
     from scenes.catalog import CATALOG
-    from studies.report import build_report
+    from scenes.specs import check_data_spec
 
     if args.catalog:
         materials = list(CATALOG)
@@ -62,7 +61,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         materials = None
     models = [m.name for m in parse_model_list(args.models)] if args.models else None
+    for material in materials or ():
+        check_data_spec(material)  # before JAX, Mitsuba and matplotlib load
     check_output_dir(args.out_dir)
+    from fitting import enable_compilation_cache
+    from studies.report import build_report
+
     scenes = args.scene or [DEFAULT_SCENES]
     if [s.strip() for s in scenes] == ["none"]:
         scenes = []

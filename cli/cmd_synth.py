@@ -63,9 +63,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from brdf.merl import MERLTable, write_merl
-    from brdf.samples import write_samples
-    from scenes.sources import synthesize
+    from brdf.outputs import check_output_dir
+    from scenes.specs import check_material
 
     suffix = args.out.suffix.lower()
     if suffix not in (".binary", ".npz"):
@@ -76,6 +75,12 @@ def run(args: argparse.Namespace) -> int:
         raise OutputError(f"{args.out}: already exists (use --force to replace it)")
     if not args.out.parent.is_dir():
         raise OutputError(f"{args.out}: directory {args.out.parent} does not exist")
+    check_output_dir(args.out.parent)  # writable, not under /proc
+    check_material(args.material)  # before numpy, JAX and Mitsuba load
+    from brdf.merl import MERLTable, write_merl
+    from brdf.samples import write_samples
+    from scenes.sources import synthesize
+
     data = synthesize(
         args.material, n_samples=args.samples, strategy=args.strategy,
         bin_position=args.bin_position, noise=args.noise, missing_fraction=args.missing,

@@ -17,6 +17,7 @@ from ._mitsuba import load_mitsuba
 from .plugins import register_plugins, table_bsdf_dict
 from .scene_defs import get_scene
 from .settings import RenderSettings
+from .specs import reference_path
 
 
 def render(
@@ -67,8 +68,7 @@ def resolve_reference(spec: str | os.PathLike | Reference) -> Reference:
     if isinstance(spec, Reference):
         return spec
     text = os.fspath(spec)
-    path = Path(text)
-    if path.suffix == ".binary" or path.exists():
+    if reference_path(text) is not None:
         from .sources import load_table
 
         return table_reference(load_table(text), source=text)

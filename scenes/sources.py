@@ -7,41 +7,14 @@ the virtual gonioreflectometer on the MERL grid.
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import numpy as np
 
 from brdf.errors import InvalidParameterError
-from brdf.inputs import check_input_file
 from brdf.merl import MERLTable, read_merl
 from brdf.samples import Samples, read_samples
 
-from .gonio import bsdf_spec, check_bsdf_dict, measure_merl, measure_samples
-
-DATA_SUFFIXES = (".binary", ".npz")
-
-
-def _data_path(spec: object) -> Path | None:
-    if isinstance(spec, os.PathLike) or (
-        isinstance(spec, str) and spec.strip().lower().endswith(DATA_SUFFIXES)
-    ):
-        return Path(spec)
-    return None
-
-
-def check_data_spec(spec: object) -> None:
-    """Check a data spec without measuring or reading it (so a command can refuse a bad one
-    before any work): a data file must be a readable regular file of a known suffix, a
-    material a catalog name or a valid BSDF dict / JSON."""
-    path = _data_path(spec)
-    if path is not None:
-        if path.suffix.lower() not in DATA_SUFFIXES:
-            raise InvalidParameterError(f"{path}: expected a .binary or .npz data file")
-        check_input_file(path)
-        return
-    _, bsdf = bsdf_spec(spec)
-    check_bsdf_dict(bsdf)
+from .gonio import measure_merl, measure_samples
+from .specs import data_path
 
 
 def load_table(
@@ -58,7 +31,7 @@ def load_table(
     The measurement options apply to materials only (measured at `bin_position`, "centre"
     when None); a file is read as it is, with the bin position its sidecar records.
     """
-    path = _data_path(spec)
+    path = data_path(spec)
     if path is not None:
         if path.suffix.lower() != ".binary":
             raise InvalidParameterError(f"{path}: a MERL table needs a .binary file")
@@ -93,7 +66,7 @@ def load_data(
     of its cells' directions is formed; otherwise `load_reflectance`'s samples."""
     if not isinstance(stride, int | np.integer) or isinstance(stride, bool) or stride < 1:
         raise InvalidParameterError(f"stride: {stride!r}, expected an integer >= 1")
-    path = _data_path(spec)
+    path = data_path(spec)
     if path is not None and path.suffix.lower() == ".npz":
         samples = read_samples(path)
         if stride > 1:

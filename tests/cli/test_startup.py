@@ -1,6 +1,6 @@
 """Commands that do no numerics answer at once: they import neither numpy, JAX, Mitsuba nor
-matplotlib, and a bad argument is refused before JAX, Mitsuba or matplotlib load (timings
-live in `brdf-fit bench`; this checks the cause)."""
+matplotlib, and neither does refusing a bad argument (timings live in `brdf-fit bench`;
+this checks the cause)."""
 
 from __future__ import annotations
 
@@ -53,10 +53,24 @@ def test_command_without_numerics_imports_nothing_heavy(argv):
         ["fit", "gold", "--out-dir", "x", "--metric", "nope"],
         ["synth", "gold", "--out", "x.binary", "--seed", "2.5"],
         ["no-such-command"],
+        ["fit", "gold", "--out-dir", "x", "--models", "nope"],
+        ["fit", "no-such-material", "--out-dir", "x"],
+        ["fit", "missing.binary", "--out-dir", "x"],
+        ["fit", "gold", "--out-dir", "/proc/x"],
+        ["synth", "no-such-material", "--out", "x.binary"],
+        ["synth", "gold", "--out", "/proc/x.binary"],
+        ["render", "--reference", "no-such-material", "--fit", "p.json", "--out-dir", "x"],
+        ["render", "--reference", "gold", "--fit", "missing.json", "--out-dir", "x"],
+        ["report", "--materials", "no-such-material", "--out-dir", "x"],
+        ["report", "--models", "nope", "--out-dir", "x"],
+        ["bench", "--models", "nope"],
+        ["fit-images", "a.png", "--out-dir", "x"],
+        ["fit-images", "a.png@three-lights", "--models", "nope", "--out-dir", "x"],
     ],
 )
 def test_bad_argument_is_refused_before_anything_heavy(argv):
-    code, heavy = imported_by(argv)
+    """Refused from the arguments alone: before numpy, JAX, Mitsuba or matplotlib load."""
+    code, heavy = imported_by(argv, ("numpy", *HEAVY))
     assert code == 2
     assert heavy == "-"
 
