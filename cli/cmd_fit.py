@@ -44,7 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from brdf import DEFAULT_MODELS, check_output_dir, parse_model_list
     from scenes.catalog import CATALOG
-    from scenes.specs import check_data_spec
+    from scenes.specs import check_data_spec, check_scene
 
     specs = list(args.data)
     if args.catalog:
@@ -53,6 +53,8 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidParameterError("no DATA given (name files or materials, or use --catalog)")
     if args.select and not args.scene:
         raise InvalidParameterError("--select needs --scene")
+    if args.scene:
+        check_scene(args.scene, usage=True)
     for spec in specs:  # every name and file checked before the first fit
         check_data_spec(spec)
     models = parse_model_list(args.models or ",".join(DEFAULT_MODELS))

@@ -90,6 +90,7 @@ def _pairs(images, scene) -> list[tuple[str, str]]:
 
 def run(args: argparse.Namespace) -> int:
     from brdf import DEFAULT_MODELS, check_name, parse_model_list
+    from scenes.specs import check_scene
 
     models = parse_model_list(args.models or ",".join(DEFAULT_MODELS))
     material = check_name(args.material, "--material", error=InvalidParameterError)
@@ -97,6 +98,8 @@ def run(args: argparse.Namespace) -> int:
     white = None
     if args.white_reference:
         white = _pairs([args.white_reference], args.scene or pairs[0][1])[0]
+    for _, scene in [*pairs, *([white] if white else [])]:
+        check_scene(scene)
     from brdf.outputs import prepare_output_dir, write_image_png  # after the cheap checks
     from fitting import enable_compilation_cache, params_markdown, write_tables
     from scenes.diff_render import RenderFitSettings

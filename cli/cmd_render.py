@@ -38,11 +38,14 @@ def run(args: argparse.Namespace) -> int:
     from brdf import check_output_dir
     from brdf.registry import parse_model_list
     from fitting.tables import read_params
+    from scenes.scene_defs import parse_scene_list
     from scenes.specs import check_reference
 
     models = [m.name for m in parse_model_list(args.models)] if args.models else None
     check_output_dir(args.out_dir)
     check_reference(args.reference)
+    if args.scene:
+        parse_scene_list(args.scene)
     records = read_params(args.fit)  # before JAX, Mitsuba and matplotlib load
     from scenes import DEFAULT_SCENE, compare
 

@@ -52,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
     from brdf import check_output_dir
     from brdf.registry import parse_model_list
     from scenes.catalog import CATALOG
+    from scenes.scene_defs import parse_scene_list
     from scenes.specs import check_data_spec
 
     if args.catalog:
@@ -64,12 +65,14 @@ def run(args: argparse.Namespace) -> int:
     for material in materials or ():
         check_data_spec(material)  # before JAX, Mitsuba and matplotlib load
     check_output_dir(args.out_dir)
-    from fitting import enable_compilation_cache
-    from studies.report import build_report
-
     scenes = args.scene or [DEFAULT_SCENES]
     if [s.strip() for s in scenes] == ["none"]:
         scenes = []
+    if scenes:
+        parse_scene_list(scenes)
+    from fitting import enable_compilation_cache
+    from studies.report import build_report
+
     enable_compilation_cache()
     report = build_report(
         materials,

@@ -15,6 +15,7 @@ from brdf.errors import InvalidParameterError, UnknownNameError
 from brdf.inputs import check_input_file, name_from_filename, parse_json_text, read_json_file
 
 from .catalog import CATALOG, get_material
+from .scene_defs import SCENES
 
 MAX_BSDF_JSON_BYTES = 1024 * 1024
 _PLUGIN_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")
@@ -192,3 +193,23 @@ def check_reference(spec: object) -> None:
         check_input_file(path)
     else:
         get_material(os.fspath(spec))
+
+
+def unknown_scene(text: str) -> UnknownNameError:
+    """The error for a scene spec that is neither a built-in scene nor a scene file."""
+    return UnknownNameError(
+        f"unknown scene {text!r} (choose from {', '.join(SCENES)}, or give a Mitsuba .xml file)"
+    )
+
+
+def check_scene(spec: object, *, usage: bool = False) -> None:
+    """Check a scene spec without loading it: a built-in scene name or a Mitsuba .xml file
+    (the forms `scenes.usage` loads), and with `usage` a usage .npz file."""
+    text = os.fspath(spec)
+    if text in SCENES:
+        return
+    suffix = Path(text).suffix.lower()
+    if suffix == ".xml" or (usage and suffix == ".npz"):
+        check_input_file(Path(text))
+        return
+    raise unknown_scene(text)

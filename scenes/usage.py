@@ -42,13 +42,14 @@ from types import MappingProxyType
 import numpy as np
 
 from brdf.checks import check_integer, check_seed
-from brdf.errors import DataFormatError, InvalidParameterError, UnknownNameError
+from brdf.errors import DataFormatError, InvalidParameterError
 from brdf.merl import MERL_SHAPE, N_CELLS, cell_weights, merl_indices
 from brdf.outputs import atomic_output
 from brdf.samples import metadata_json
 
 from ._mitsuba import load_mitsuba
 from .settings import check_resolution
+from .specs import unknown_scene
 
 DEFAULT_RESOLUTION = (128, 128)
 DEFAULT_RAYS_PER_PIXEL = 4
@@ -166,9 +167,7 @@ def _load_scene(mi, scene: str | os.PathLike, resolution: tuple[int, int]):
         except Exception as exc:  # Mitsuba raises RuntimeError with its parser message
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise DataFormatError(f"{path}: Mitsuba cannot load the scene ({first})") from None
-    raise UnknownNameError(
-        f"unknown scene {text!r} (choose from {', '.join(SCENES)}, or give a Mitsuba .xml file)"
-    )
+    raise unknown_scene(text)
 
 
 def _check(resolution, rays_per_pixel, light_samples, seed) -> None:

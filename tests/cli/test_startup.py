@@ -66,6 +66,11 @@ def test_command_without_numerics_imports_nothing_heavy(argv):
         ["bench", "--models", "nope"],
         ["fit-images", "a.png", "--out-dir", "x"],
         ["fit-images", "a.png@three-lights", "--models", "nope", "--out-dir", "x"],
+        ["fit", "gold", "--out-dir", "x", "--scene", "no-such-scene"],
+        ["fit", "gold", "--out-dir", "x", "--scene", "missing.xml"],
+        ["render", "--reference", "gold", "--fit", "p.json", "--out-dir", "x", "--scene", "nope"],
+        ["report", "--out-dir", "x", "--scene", "no-such-scene"],
+        ["fit-images", "a.png@no-such-scene", "--out-dir", "x"],
     ],
 )
 def test_bad_argument_is_refused_before_anything_heavy(argv):
