@@ -37,7 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from brdf import check_output_dir
     from brdf.registry import parse_model_list
-    from fitting.tables import read_params
+    from fitting import read_params
     from scenes.scene_defs import parse_scene_list
     from scenes.specs import check_reference
 

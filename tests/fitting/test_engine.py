@@ -204,20 +204,15 @@ def test_power_search_on_a_subsample_then_all_rows_is_the_search_on_all_rows(
     """Phong's exponent searched on every k-th row, then polished on all 909,696: the
     minimum that the search on all rows from the start reaches."""
     import fitting.engine
+    from fitting.prepare import fit_rows
 
-    assert fit_rows_count(full_grid_table) > fitting.engine.POWER_SEARCH_ROWS
+    assert len(fit_rows(full_grid_table, None, 80.0, "x")) > fitting.engine.POWER_SEARCH_ROWS
     thinned = fit("phong", full_grid_table, restarts=0)
     monkeypatch.setattr(fitting.engine, "POWER_SEARCH_ROWS", 10**9)
     direct = fit("phong", full_grid_table, restarts=0)
     assert thinned.status == direct.status == "converged"
     close(thinned, direct.params, 1e-7)
     np.testing.assert_allclose(thinned.loss, direct.loss, rtol=1e-10)
-
-
-def fit_rows_count(table) -> int:
-    from fitting.prepare import fit_rows
-
-    return len(fit_rows(table, None, 80.0, "x"))
 
 
 def test_fit_of_a_table_is_that_of_its_samples_without_the_grids_directions(
