@@ -32,15 +32,17 @@ from brdf import BRDFModel, MERLTable, Samples, get_model
 from brdf.errors import InvalidParameterError
 from brdf.heap import release_free_memory
 
+from . import column_search
 from .active_set import search
+from .compiled import LEGACY_EMITTERS, QUICK, run_compiled
 from .metrics import is_linear
-from .newton import is_power_search
+from .newton import is_power_search, newton_solve
 from .options import FitOptions
 from .prepare import FitRows, fit_rows, solver_arrays, solver_rows
 from .problem import Problem
 from .result import FitResult, SolveOutcome, fit_status, public_value
 from .separable import SEPARABLE_FORMS
-from .solve import run_compiled, solve_outcome
+from .solve import solve_kernel, solve_outcome, standard_errors_kernel
 from .starts import init_step, initial_params, random_start, two_lobe_starts
 from .transforms import model_transforms
 
@@ -80,15 +82,27 @@ def _not_data(data: object) -> InvalidParameterError:
     )
 
 
+KERNELS: Mapping[str, tuple[Callable, tuple]] = {
+    "solve": (solve_kernel, ()),
+    "newton": (newton_solve, ()),
+    "se": (standard_errors_kernel, ()),
+    "column-pass": (column_search.pass_kernel, LEGACY_EMITTERS),
+    "column-loss": (column_search.loss_kernel, QUICK),
+    "column-residual": (column_search.residual_kernel, LEGACY_EMITTERS),
+}
+"""The compiled kernels a fit runs, by kind: ((a, b, problem) -> outputs, XLA options)."""
+
+
 @dataclass
 class _Runner:
-    """Runs compiled solves for one fit and adds up the compile time they paid."""
+    """Runs compiled kernels (`KERNELS`) for one fit and adds up the compile time they paid."""
 
     x64: bool
     compile_s: float = 0.0
 
     def __call__(self, kind: str, problem: Problem, a, b) -> dict:
-        out, paid = run_compiled(kind, problem, a, b, self.x64)
+        kernel, compiler_options = KERNELS[kind]
+        out, paid = run_compiled(kind, kernel, problem, a, b, self.x64, compiler_options)
         self.compile_s += paid
         return out
 
@@ -150,7 +164,9 @@ def _run_start(
         u0 = {
             k: transforms[k].to_unconstrained(params[k]).astype(dtype) for k in problem.search_names
         }
-        if _search_method(problem) == "newton":
+        if _search_method(problem) == "newton" and problem.form.is_columns:
+            out = column_search.column_newton(problem, u0, arrays, runner)
+        elif _search_method(problem) == "newton":
             out = runner("newton", problem, u0, arrays)
         else:
             out = search(
@@ -349,7 +365,7 @@ def _prepare_grid(rows: FitRows, models: Sequence[BRDFModel], options: FitOption
         return
     for model in models:
         problem = _stages(model, options)[0]
-        if problem.projection and problem.form.lobe is not None:
+        if problem.projection and (problem.form.lobe is not None or problem.form.is_columns):
             rows.grid.merge_basis(problem.form)
 
 

@@ -1,6 +1,6 @@
-"""Sums over the rows for the exact search of `fitting.newton`: one pass for many sums
-(`row_sums`), the projected loss as a function of a lobe's sums (`two_column_loss`), and
-the power lobes' moments and the model of the loss they give (`power_loss_derivatives`)."""
+"""Sums over the rows for the exact search of `fitting.newton` on a classic form: the
+projected loss as a function of a lobe's sums (`two_column_loss`), and the power lobes'
+moments and the model of the loss they give (`power_loss_derivatives`)."""
 
 from __future__ import annotations
 
@@ -9,26 +9,11 @@ import math
 import jax
 import jax.numpy as jnp
 
+from ._projection import weighted_values
+from ._rows import row_sums
 from .nnls import nnls2
 from .problem import Problem
-from .solve import physical, residual_fn, weighted_values
-
-ROW_BLOCK = 4096
-"""Rows per partial sum of `row_sums` (at most: the largest power of two that divides the
-rows)."""
-
-
-def row_sums(terms: tuple) -> list:
-    """The sums over the rows (the last axis) of (N,) arrays, in one variadic reduction, so
-    that what they share is computed once per row and none is held (XLA would give each
-    sum its own loop): blocks of rows first, then the blocks' partial sums."""
-    total = terms[0].shape[-1]
-    block = math.gcd(total, ROW_BLOCK)
-    blocks = tuple(t.reshape(total // block, block) for t in terms)
-    zeros = tuple(jnp.zeros((), t.dtype) for t in terms)
-    partial = jax.lax.reduce(blocks, zeros, lambda a, b: tuple(map(jnp.add, a, b)), (1,))
-    return [p.sum() for p in partial]
-
+from .transforms import model_transforms, physical
 
 def _power_moments(n, data: dict, order: int) -> jnp.ndarray:
     """(order + 1, 5) moments of a power lobe (`SeparableForm.power_scale`) at exponent n:
@@ -98,7 +83,7 @@ def power_loss_derivatives(problem: Problem, data: dict):
     pass over the rows; its error (the search's fifth output) is the Newton step's change
     from the series' next term, estimated as the last term's times the ratio of the last
     two. The search converges only where that error is below its tolerance."""
-    _, transforms = residual_fn(problem)
+    transforms = model_transforms(problem.model)
     loss_of_sums, coefficients = two_column_loss(data)
     scale = problem.form.power_scale
     factorial = [float(math.factorial(k)) for k in range(POWER_ORDER + 1)]

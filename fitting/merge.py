@@ -101,12 +101,25 @@ def _hashed_group_ids(bits: np.ndarray, limit: int) -> tuple[np.ndarray, np.ndar
     return group, first
 
 
+COLUMN_MERGE_LIMIT = 0.75
+"""Rows of a column form merge when that leaves at most this fraction of them (reciprocal
+pairs of the MERL grid leave half)."""
+
+
 def group_rows(form: SeparableForm, features: Mapping) -> Groups | None:
     """The groups of rows that share the lobe's group features, or None when they do not
-    merge: a form with three linear columns (a Fresnel split, GGX: its columns a L and
-    a w L do not share one scale per group, so there is no 2-row merge), or more than one
-    group per 8 rows (merging would not shrink the data 4 times)."""
-    if form.fresnel is not None or form.core is None:
+    merge: more than one group per 8 rows (merging would not shrink the data 4 times).
+    A symmetric column form's rows share a group when their features are equal up to the
+    exchange of cos_i and cos_o (a cell and its reciprocal partner); a column form that is
+    not symmetric does not merge."""
+    if form.is_columns:
+        if not form.symmetric:
+            return None
+        low = np.minimum(features["cos_i"], features["cos_o"])
+        high = np.maximum(features["cos_i"], features["cos_o"])
+        keys = np.stack([features["tan2"], features["schlick"], low, high], 1)
+        return _group_ids(keys, limit=int(COLUMN_MERGE_LIMIT * len(keys)))
+    if form.core is None:
         return None
     keys = np.stack([np.asarray(features[k], dtype=np.float64) for k in form.group_features], 1)
     return _group_ids(keys, limit=len(keys) // 8)
@@ -136,8 +149,26 @@ class MergeBasis:
     features: dict
 
 
-def merge_basis(form: SeparableForm, features: Mapping, a, groups: Groups) -> MergeBasis:
-    """The `MergeBasis` of rows with lobe `features` and weighted vector `a` (N,)."""
+@dataclass(frozen=True, eq=False)
+class ColumnMergeBasis:
+    """What merging a column form's rows into `groups` takes from their geometry: every
+    column of a row is a times a function of its features, so a group of rows with equal
+    features is one row of weight sqrt(sum a^2) (`root`), with the features of its first
+    row."""
+
+    groups: Groups
+    a: np.ndarray
+    root: np.ndarray
+    features: dict
+
+
+def merge_basis(form: SeparableForm, features: Mapping, a, groups: Groups):
+    """The `MergeBasis` (a column form: `ColumnMergeBasis`) of rows with lobe `features`
+    and weighted vector `a` (N,)."""
+    if form.is_columns:
+        root = np.sqrt(groups.totals(a * a)[0])
+        first = {k: np.asarray(v)[groups.first] for k, v in features.items()}
+        return ColumnMergeBasis(groups, a, root, first)
     m = len(groups)
     gram = np.empty((m, 2, 2))
     u2 = None
@@ -166,10 +197,20 @@ def merge_basis(form: SeparableForm, features: Mapping, a, groups: Groups) -> Me
     )  # fmt: skip
 
 
-def merge_values(basis: MergeBasis, values: np.ndarray, energy: float) -> dict:
+def merge_values(basis, values: np.ndarray, energy: float) -> dict:
     """The merged rows of the rows' values y (N, 3) in `basis` (`merge_rows`); `energy`: the
     rows' sum of (a y)^2."""
     a = basis.a
+    if isinstance(basis, ColumnMergeBasis):  # target sum a (a y) / root per group
+        root = basis.root
+        z = _group_totals(basis.groups, a, a, values) / np.where(root > 0, root, 1.0)
+        return {
+            "s2": root,
+            "ya": z,
+            "features": basis.features,
+            "energy": np.asarray(energy),
+            "constant": np.asarray(max(energy - float(np.sum(z * z)), 0.0)),
+        }
     h = _group_totals(basis.groups, a, a, values)[:, :, None]  # (3, m, 1)
     if basis.u2 is None:
         h = h.repeat(2, axis=2)

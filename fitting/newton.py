@@ -35,19 +35,16 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
-from .lobe_sums import power_loss_derivatives, two_column_loss
-from .nnls import nnls
-from .problem import Problem
-from .solve import (
+from ._projection import (
     linear_params,
     lobe_columns,
-    losses,
-    physical,
     projected_measures,
     projected_square_sum,
-    residual_fn,
     weighted_values,
 )
+from .lobe_sums import power_loss_derivatives, two_column_loss
+from .problem import Problem
+from .transforms import model_transforms, physical
 
 MAX_STEP = 0.5
 HALVINGS = 8
@@ -76,9 +73,7 @@ def _loss_derivatives(problem: Problem, data: dict):
     closed-form coefficients, L) at u near u_a, from no pass (None: sum the residual)."""
     if is_power_search(problem):
         return power_loss_derivatives(problem, data)
-    pass_derivatives, final = (
-        _column_loss_derivatives if problem.form.n_columns > 2 else _pass_loss_derivatives
-    )(problem, data)
+    pass_derivatives, final = _pass_loss_derivatives(problem, data)
 
     def derivatives(u, previous, fresh):  # every point from a pass: exact
         return (*pass_derivatives(u), jnp.zeros((), u.dtype))
@@ -88,7 +83,7 @@ def _loss_derivatives(problem: Problem, data: dict):
 
 def _pass_loss_derivatives(problem: Problem, data: dict):
     """(derivatives, final) of a lobe with two linear columns, from one pass per point."""
-    _, transforms = residual_fn(problem)
+    transforms = model_transforms(problem.model)
     names = problem.search_names
     b1, ya, s2 = data["b1"], weighted_values(data), data["s2"]
     lobe_fn = problem.form.core if "constant" in data else problem.form.lobe
@@ -136,39 +131,7 @@ def _pass_loss_derivatives(problem: Problem, data: dict):
     return derivatives, final
 
 
-def _column_loss_derivatives(problem: Problem, data: dict):
-    """`_loss_derivatives` for k linear columns (b1 = a/pi, b_2(u), ..., b_k(u)): the loss is
-    F(S) of the sums S = (Gram of the columns, their products with ya), and S's Jacobian and
-    Hessian in u come from forward-mode derivatives of one pass over the rows."""
-    _, transforms = residual_fn(problem)
-    names = problem.search_names
-    b1, ya = data["b1"], weighted_values(data)
-    constant = jnp.sum(ya * ya) + data.get("constant", 0.0)
-
-    def sums(u):
-        shape = physical(transforms, dict(zip(names, u, strict=True)), data)
-        basis = jnp.stack((b1, *lobe_columns(problem, shape, data)))  # (k, N)
-        return jnp.concatenate([(basis @ basis.T).reshape(-1), (ya @ basis.T).reshape(-1)])
-
-    def loss_of_sums(s):
-        k = int(round((-3 + (9 + 4 * s.size) ** 0.5) / 2))  # s.size = k^2 + 3 k
-        gram, h = s[: k * k].reshape(k, k), s[k * k :].reshape(3, k)
-        c = nnls(gram, h)
-        return jnp.einsum("cj,jk,ck->", c, gram, c) - 2.0 * jnp.sum(c * h) + constant
-
-    def derivatives(u):
-        s = sums(u)
-        s_u = jax.jacfwd(sums)(u)  # (m, p)
-        s_uu = jax.jacfwd(jax.jacfwd(sums))(u)  # (m, p, p)
-        value, f_s = jax.value_and_grad(loss_of_sums)(s)
-        f_ss = jax.hessian(loss_of_sums)(s)
-        hessian = s_u.T @ f_ss @ s_u + jnp.einsum("a,ajk->jk", f_s, s_uu)
-        return value, f_s @ s_u, hessian, (s, s_u, s_uu)
-
-    return derivatives, None  # the final loss: the summed squared residual (see newton_solve)
-
-
-def _direction(gradient, hessian):
+def newton_direction(gradient, hessian):
     """The Newton direction of a positive definite shift of the Hessian, at most MAX_STEP."""
     if len(gradient) == 1:  # the same in scalars (no LAPACK calls)
         h, g = hessian[0, 0], gradient[0]
@@ -223,7 +186,7 @@ def _search(derivatives, u_start, atol, rtol, max_steps):
         moved_little = ~c["fresh"] & (moved <= tolerance(c["u"]))
         converged = ~start & exact & (moved_little | jnp.all(gradient == 0))
         steps = c["steps"] + jnp.where(start, 0, 1)
-        direction = _direction(gradient, hessian)
+        direction = newton_direction(gradient, hessian)
         last = jnp.clip(u + direction, -half_pi, half_pi)
         small = jnp.max(jnp.abs(last - u)) <= tolerance(u)
         more = ~converged & (steps < max_steps)
@@ -270,16 +233,13 @@ def newton_solve(u0: dict, data: dict, problem: Problem) -> dict:
     atol, rtol = problem.solver.atol, problem.solver.rtol
     u_start = jnp.stack([jnp.asarray(u0[n]) for n in names])
     u, steps, done, (taylor, at) = _search(derivatives, u_start, atol, rtol, problem.max_steps)
-    _, transforms = residual_fn(problem)
+    transforms = model_transforms(problem.model)
     u_dict = dict(zip(names, u, strict=True))
     # The loss from the five sums, as the search saw them (expanded to a last step below
     # the tolerance): no pass over the rows, where summing the squared residual takes two.
     # That form loses digits as the loss nears rounding level (an exact fit), where the
     # squared residual is summed instead.
     shape = physical(transforms, u_dict, data)
-    if final is None:  # k > 2 columns (GGX): summed from the residual, as before
-        params, loss, rmse, rel = losses(problem, shape, data)
-        return _outputs(u_dict, params, loss, rmse, rel, steps, done)
     coefficients, loss = final(taylor, at, u)
 
     def exact_loss(coefficients):

@@ -59,7 +59,10 @@ def fitted_mask(
 
 
 def solver_rows(arrays: Mapping) -> int:
-    return len(arrays["b1"] if "b1" in arrays else arrays["cos_i"])
+    for key in ("b1", "s2", "cos_i"):
+        if key in arrays:
+            return len(arrays[key])
+    raise KeyError("no per-row array")
 
 
 def padded_length(n: int) -> int:
@@ -69,14 +72,21 @@ def padded_length(n: int) -> int:
 
 def pad_rows(arrays: Mapping, n: int, fills: Mapping) -> dict:
     """Pad every array's last axis from n to the bucketed length (fill per key, default 0)."""
-    extra = padded_length(n) - n
+    return pad_to(arrays, n, padded_length(n), fills)
+
+
+def pad_to(arrays: Mapping, n: int, length: int, fills: Mapping) -> dict:
+    """Pad every array's last axis from n to `length` (fill per key, default 0); arrays of
+    another length (scalars) are kept as they are."""
+    extra = length - n
     out = {}
     for key, a in arrays.items():
         if isinstance(a, Mapping):
-            out[key] = pad_rows(a, n, fills)
+            out[key] = pad_to(a, n, length, fills)
         elif extra == 0 or np.ndim(a) == 0:
             out[key] = a
         else:
+            a = np.asarray(a)[..., :n]
             fill = fills.get(key, False if a.dtype == bool else 0.0)
             widths = [(0, 0)] * (a.ndim - 1) + [(0, extra)]
             out[key] = np.pad(a, widths, constant_values=fill)
@@ -96,7 +106,7 @@ def solver_arrays(problem: Problem, rows: FitRows, dtype, *, compress: bool = Tr
     if rows.grid is not None and problem.projection:
         if rows.step == 1:
             return _grid_projection_arrays(problem, rows, rows.grid, dtype, compress)
-        if not compress and problem.form.lobe is not None:
+        if not compress and (problem.form.lobe is not None or problem.form.is_columns):
             return _grid_subsample_arrays(problem, rows, rows.grid, dtype)
     values, weight = rows.values, rows.weight
     n = len(values)
@@ -112,9 +122,10 @@ def solver_arrays(problem: Problem, rows: FitRows, dtype, *, compress: bool = Tr
         groups = group_rows(form, features) if compress else None
         if groups is not None:
             merged = merge_rows(form, features, a, values, energy, groups)
-            return cast_arrays(pad_rows(merged, len(merged["b1"]), {}), dtype)
-        arrays = {"b1": a / np.pi, "s2": a, "ya": ya, "features": features,
-                  "energy": np.asarray(energy)}  # fmt: skip
+            return cast_arrays(pad_rows(merged, solver_rows(merged), FEATURE_FILLS), dtype)
+        arrays = {"s2": a, "ya": ya, "features": features, "energy": np.asarray(energy)}
+        if not form.is_columns:
+            arrays["b1"] = a / np.pi
         return cast_arrays(pad_rows(arrays, n, FEATURE_FILLS), dtype)
     arrays: dict[str, Any] = {
         "values": values.T,
@@ -139,17 +150,18 @@ def _grid_projection_arrays(problem: Problem, rows: FitRows, grid, dtype, compre
     the features (padded, read-only) or the merge basis come from `grid`; only ya = a * y
     (from the channel-major padded values) and what depends on it are computed. A power
     lobe's rows keep the padded values themselves ("y", no copy): its search forms a y as
-    it sums (`fitting.solve.weighted_values`)."""
+    it sums (`fitting._projection.weighted_values`)."""
     form = problem.form
     energy = rows.energy  # sum(ya * ya), computed once for the rows (shared by the models)
     basis = grid.merge_basis(form) if compress else None
     if basis is not None:
         merged = merge_values(basis, rows.values, energy)
-        return cast_arrays(pad_rows(merged, len(merged["b1"]), {}), dtype)
-    features = grid.padded_features(form) if form.lobe is not None else {}
+        return cast_arrays(pad_rows(merged, solver_rows(merged), FEATURE_FILLS), dtype)
+    features = grid.padded_features(form) if form.lobe is not None or form.is_columns else {}
     a_pad = grid.a_padded()
-    arrays = {"b1": grid.b1_padded(), "s2": a_pad, "features": features,
-              "energy": np.asarray(energy), **rows.lambert_sums()}  # fmt: skip
+    arrays = {"s2": a_pad, "features": features, "energy": np.asarray(energy)}
+    if not form.is_columns:
+        arrays.update(b1=grid.b1_padded(), **rows.lambert_sums())
     if form.power_scale is not None:
         arrays["y"] = rows.padded_values
     else:
@@ -168,6 +180,8 @@ def _grid_subsample_arrays(problem: Problem, rows: FitRows, grid, dtype) -> dict
     n = len(rows)
     ya = a[:n] * rows.values.T
     arrays = {**columns, "energy": np.asarray(float(np.sum(ya * ya)))}
+    if form.is_columns:
+        del arrays["b1"]
     if form.power_scale is not None:
         arrays["y"] = padded(rows.values.T, len(a))
     else:

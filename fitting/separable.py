@@ -1,11 +1,13 @@
-"""Each registry model written as  f_r = kd / pi + ks * lobe(shape; geometry).
+"""Each registry model split into linear coefficients and a nonlinear shape.
 
-kd and ks (RGB) enter linearly (GGX: kd, ks f0 and ks (1 - f0), see `fresnel`); the lobe depends on the shape parameters (exponent, or
-roughness and f0) and on geometric terms that depend only on the directions. Those terms
-are computed once per data set (`features`), so evaluating a lobe during a fit costs a few
-flops per sample. The formulas mirror the model modules exactly (tests compare them with
-`model.eval`); they are valid for directions strictly above the horizon, which is all a
-fit ever sees.
+The classic models are  f_r = kd / pi + ks * lobe(shape; geometry): kd and ks (RGB) enter
+linearly, the lobe depends on the shape parameters (exponent, or roughness and f0). The
+GGX models engines use are general linear forms, f_r = sum_j x_j E_j(shape) + O(shape)
+with bounded coefficients x (`fitting.column_forms`). Both read geometric terms that
+depend only on the directions, computed once per data set (`features`), so evaluating a
+lobe during a fit costs a few flops per sample. The formulas mirror the model modules
+exactly (tests compare them with `model.eval`); they are valid for directions strictly
+above the horizon, which is all a fit ever sees.
 """
 
 from __future__ import annotations
@@ -17,7 +19,10 @@ from types import MappingProxyType
 import jax.numpy as jnp
 import numpy as np
 
-from brdf import COS_FLOOR, ggx_d, smith_visibility
+from brdf import COS_FLOOR
+
+from . import column_forms as cf
+from .box_qp import Layout
 
 Features = Mapping[str, np.ndarray]
 
@@ -35,10 +40,13 @@ class SeparableForm:
     reads only the features named in `group_features`: samples sharing those features can
     be merged exactly (see `merge`).
 
-    `fresnel` (GGX): the name of the feature w = (1 - wo.h)^5. The lobe is then the lobe
-    without Fresnel, L, and ks F L = (ks f0) L + (ks (1 - f0)) w L: three linear columns per
-    channel (a/pi, a L, a w L) with coefficients kd, p = ks f0, q = ks (1 - f0), all >= 0.
-    Such forms have no `core` (three columns do not merge).
+    Column forms (the GGX models, `fitting.column_forms`; `lobe` None): `columns(shape,
+    features)` returns the grey columns E_j (N,) of f_r = sum_j x_j E_j + O, the offset O
+    last where `has_offset`; `layout` states the coefficients x (RGB or grey, their bounds),
+    `to_params` maps the coefficients (one (3,) array each) to the public parameters and
+    `from_params` back. `symmetric`: the columns are symmetric in (cos_i, cos_o), so
+    reciprocal cells of the MERL grid merge. The columns take plain shape values or
+    `fitting.jets.Jet`s (their derivatives in the searched variables).
 
     `power_scale` (Phong, Blinn-Phong): the lobe is a power lobe, power_scale(n) x^n with
     n = `exponent` and the features log_x = log x, positive = x > 0 (0 where x <= 0). Its
@@ -53,15 +61,23 @@ class SeparableForm:
     core: Callable[[Mapping[str, jnp.ndarray], Features], jnp.ndarray] | None = None
     group_features: tuple[str, ...] = ()
     log_scale: str | None = None
-    fresnel: str | None = None
     power_scale: Callable[[jnp.ndarray], jnp.ndarray] | None = None
+    columns: Callable[[Mapping[str, jnp.ndarray], Features], tuple] | None = None
+    layout: Layout | None = None
+    has_offset: bool = False
+    to_params: Callable[[tuple], dict] | None = None
+    from_params: Callable[[Mapping], tuple] | None = None
+    symmetric: bool = False
+
+    @property
+    def is_columns(self) -> bool:
+        """A general linear form (`columns`), not kd/pi + ks lobe."""
+        return self.columns is not None
 
     @property
     def n_columns(self) -> int:
-        """Linear columns per channel: 1 (Lambert), 2 (kd, ks) or 3 (kd, ks f0, ks (1 - f0))."""
-        if self.lobe is None:
-            return 1
-        return 3 if self.fresnel is not None else 2
+        """A column form's columns, the offset included."""
+        return self.layout.k + (1 if self.has_offset else 0)
 
 
 def _safe_log_positive(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -170,14 +186,6 @@ def _ggx_features(wi: np.ndarray, wo: np.ndarray) -> dict[str, np.ndarray]:
     }
 
 
-def _ggx_lobe(shape: Mapping[str, jnp.ndarray], f: Features) -> jnp.ndarray:
-    """D G2 / (4 cos_i cos_o) of `brdf.microfacet` (no Fresnel); 0 where theta_h >= 90 deg."""
-    alpha = shape["roughness"]
-    up = jnp.isfinite(f["tan2"])
-    d = ggx_d(jnp.where(up, f["tan2"], 0.0), alpha)
-    return jnp.where(up, d * smith_visibility(f["cos_i"], f["cos_o"], alpha), 0.0)
-
-
 SEPARABLE_FORMS: Mapping[str, SeparableForm] = MappingProxyType(
     {
         "lambert": SeparableForm("lambert", (), _no_features, None),
@@ -194,7 +202,24 @@ SEPARABLE_FORMS: Mapping[str, SeparableForm] = MappingProxyType(
             _torrance_core, ("tan2", "schlick"), "log_geometry",
         ),
         "ggx": SeparableForm(
-            "ggx", ("roughness",), _ggx_features, _ggx_lobe, fresnel="schlick",
+            "ggx", ("roughness",), _ggx_features, None, columns=cf.ggx_columns,
+            layout=cf.ALBEDOS, to_params=cf.ggx_params, from_params=cf.split_coefficients, symmetric=True,
+        ),
+        "gltf": SeparableForm(
+            "gltf", ("metallic", "roughness"), _ggx_features, None, columns=cf.gltf_columns,
+            layout=cf.BASE_COLOR, has_offset=True, to_params=cf.base_color_params, from_params=cf.base_color_coefficients,
+            symmetric=True,
+        ),
+        "gltf-clearcoat": SeparableForm(
+            "gltf-clearcoat", ("metallic", "roughness", "clearcoat", "clearcoat_roughness"),
+            _ggx_features, None, columns=cf.gltf_clearcoat_columns, layout=cf.BASE_COLOR,
+            has_offset=True, to_params=cf.base_color_params, from_params=cf.base_color_coefficients,
+        ),
+        "ggx-two-lobe": SeparableForm(
+            "ggx-two-lobe", ("roughness", "coat_roughness"), _ggx_features, None,
+            columns=cf.ggx_two_lobe_columns, layout=cf.ALBEDOS_AND_COAT,
+            to_params=cf.ggx_two_lobe_params, from_params=cf.ggx_two_lobe_coefficients,
+            symmetric=True,
         ),
     }
 )  # fmt: skip

@@ -15,7 +15,7 @@ from brdf.errors import InvalidParameterError, UnknownNameError
 
 SOLVERS: tuple[str, ...] = ("auto", "levenberg-marquardt", "gauss-newton", "dogleg", "bfgs")
 DEFAULT_SOLVER = "auto"
-NEWTON_MAX_SEARCHED = 2
+NEWTON_MAX_SEARCHED = 4
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ MIN_OPEN_LOWER = 1e-4, far below what a MERL table resolves.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import jax
@@ -80,6 +81,15 @@ def model_transforms(model: BRDFModel) -> dict[str, Transform]:
 def to_physical(transforms: dict[str, Transform], u: dict) -> dict:
     """Physical parameters (JAX) from unconstrained ones, for the names present in `u`."""
     return {name: transforms[name].to_physical(value) for name, value in u.items()}
+
+
+def physical(transforms: Mapping[str, Transform], u: Mapping, data: Mapping) -> dict:
+    """Physical parameters of the searched `u`, plus those a solve holds in its `data`
+    ("fixed": whole parameters; "held_channels" where "held_mask" is set: channels of one)."""
+    params = {k: transforms[k].to_physical(v) for k, v in u.items()}
+    for k, mask in data.get("held_mask", {}).items():
+        params[k] = jnp.where(mask, data["held_channels"][k], params[k])
+    return {**params, **data.get("fixed", {})}
 
 
 def to_unconstrained(transforms: dict[str, Transform], params: dict) -> dict[str, np.ndarray]:

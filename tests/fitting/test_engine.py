@@ -77,11 +77,9 @@ def close(result, truth, rtol):
         np.testing.assert_allclose(result.params[k], v, rtol=rtol, atol=rtol * 1e-2, err_msg=k)
 
 
-def test_models_without_separable_form_are_known():
-    """Those are fitted by the joint search through `model.eval` (no projection): glTF's
-    base colour enters through both the diffuse and the metal's Fresnel, and the clear coat
-    multiplies the whole base by 1 - clearcoat F_c (clearcoat times base colour)."""
-    assert set(MODELS) - set(SEPARABLE_FORMS) == {"gltf", "gltf-clearcoat", "ggx-two-lobe"}
+def test_every_model_has_a_separable_form():
+    """Variable projection applies to every registry model (`fitting.column_forms`)."""
+    assert set(MODELS) == set(SEPARABLE_FORMS)
 
 
 @pytest.mark.parametrize("name", list(SEPARABLE_FORMS))
@@ -90,17 +88,25 @@ def test_separable_form_matches_model_eval(name):
     wi, wo = _directions(rng, 500), _directions(rng, 500)
     model = MODELS[name]
     form = SEPARABLE_FORMS[name]
+    rng_params = {k: rng.uniform(0.05, 0.95, np.shape(v)) for k, v in model.default_params().items()}
     with jax.enable_x64(True):
-        p = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in model.default_params().items()}
+        p = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in rng_params.items()}
         expected = np.asarray(model.eval(p, jnp.asarray(wi), jnp.asarray(wo)))
-        value = np.broadcast_to(np.asarray(p["kd"]) / np.pi, expected.shape)
-        if form.lobe is not None:
-            feats = {k: jnp.asarray(v) for k, v in form.features(wi, wo).items()}
-            lobe = np.asarray(form.lobe(p, feats))[:, None]
-            if form.fresnel is not None:  # the lobe without Fresnel, times Schlick's F
-                w = np.asarray(feats[form.fresnel])[:, None]
-                lobe = lobe * (np.asarray(p["f0"]) + (1.0 - np.asarray(p["f0"])) * w)
-            value = value + np.asarray(p["ks"]) * lobe
+        feats = {k: jnp.asarray(v) for k, v in form.features(wi, wo).items()}
+        if form.is_columns:  # sum_j x_j E_j (+ O), x from the parameters and back
+            columns = form.columns(p, feats)
+            x = form.from_params(p)
+            value = sum(np.asarray(c)[:, None] * np.broadcast_to(np.asarray(xj), 3)
+                        for c, xj in zip(columns, x, strict=False))  # fmt: skip
+            if form.has_offset:
+                value = value + np.asarray(columns[-1])[:, None]
+            again = form.to_params(tuple(jnp.broadcast_to(jnp.asarray(xj), 3) for xj in x))
+            for k, v in again.items():
+                np.testing.assert_allclose(v, rng_params[k], rtol=1e-12, err_msg=k)
+        else:
+            value = np.broadcast_to(np.asarray(p["kd"]) / np.pi, expected.shape)
+            if form.lobe is not None:
+                value = value + np.asarray(p["ks"]) * np.asarray(form.lobe(p, feats))[:, None]
     np.testing.assert_allclose(value, expected, rtol=1e-12, atol=1e-14)
 
 
@@ -406,16 +412,27 @@ def test_fit_many_derives_from_the_grid_before_it_loads_a_solver(full_grid_table
     seen = []
     run = fitting.engine.run_compiled
 
-    def first_solve(kind, problem, a, b, x64):
+    def first_solve(kind, kernel, problem, a, b, x64, options):
         if not seen:
             grid = fitting.grid.grid_geometry("centre", 80.0)
             seen.append(sorted(k[1] for k in grid._cache if k[0] == "merge"))
-        return run(kind, problem, a, b, x64)
+        return run(kind, kernel, problem, a, b, x64, options)
 
     monkeypatch.setattr(fitting.engine, "run_compiled", first_solve)
     results = fit_many([("noisy", full_grid_table)], models, FitOptions(restarts=0))
     assert [r.status for r in results] == ["converged"] * 3
     assert seen == [sorted(models)]
+
+
+@pytest.mark.parametrize("name", ["ggx", "gltf"])
+def test_reciprocal_cells_merge_exactly(name, full_grid_table):
+    """A GGX model's columns are symmetric in (cos_i, cos_o): the full grid's cells phi_d
+    and 180 - phi_d merge into one row each, with the same fit as the unmerged rows."""
+    merged = fit(name, full_grid_table, restarts=0)
+    full = fit(name, full_grid_table, restarts=0, compress=False)
+    assert merged.extra["solver_rows"] * 1.8 < full.extra["solver_rows"]
+    close(merged, full.params, 1e-9)
+    np.testing.assert_allclose(merged.loss, full.loss, rtol=1e-10)
 
 
 def test_grid_keeps_the_merge_basis_not_the_features_of_rows_that_merge(full_grid_table):

@@ -16,6 +16,7 @@ from fitting import FitOptions, newton, problem
 from fitting.engine import _stages
 from fitting.prepare import fit_rows, solver_arrays
 from fitting.separable import SEPARABLE_FORMS
+from fitting.transforms import model_transforms
 from fitting.solve import losses
 
 TRUTH = {
@@ -75,7 +76,7 @@ def test_power_lobe_derivatives_equal_the_generic_ones(monkeypatch, name, values
         power = jax.jit(newton._loss_derivatives(stage, data)[0])
         _generic(monkeypatch, name)
         generic = jax.jit(newton._loss_derivatives(stage, data)[0])
-        transform = newton.residual_fn(stage)[1]["exponent"]
+        transform = model_transforms(stage.model)["exponent"]
         for n in (3.0, 40.0, 900.0):
             point = jnp.asarray([transform.to_unconstrained(n)])
             near = jnp.asarray([transform.to_unconstrained(1.005 * n)])

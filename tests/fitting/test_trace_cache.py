@@ -10,16 +10,17 @@ import pytest
 
 from brdf import MODELS
 from brdf.samples import Samples
-from fitting import fit, solve, trace_cache
+from fitting import compiled, fit, trace_cache
+from fitting.problem import Problem
 
 
 @pytest.fixture
 def traced(tmp_path, monkeypatch):
     """Solvers traced afresh, with the traced-solver cache in tmp_path."""
     monkeypatch.setattr(trace_cache, "traced_dir", lambda: tmp_path)
-    solve._compiled.cache_clear()
+    compiled._compiled.cache_clear()
     yield tmp_path
-    solve._compiled.cache_clear()
+    compiled._compiled.cache_clear()
 
 
 def _samples(n=3000):
@@ -44,7 +45,7 @@ def test_stored_solver_gives_the_traced_fit_and_a_broken_file_is_replaced(traced
     monkeypatch.setattr(trace_cache, "traced_dir", lambda: None)
     uncached = _fit()
     monkeypatch.setattr(trace_cache, "traced_dir", lambda: traced)
-    solve._compiled.cache_clear()
+    compiled._compiled.cache_clear()
     assert _fit() == uncached
     stored = sorted(traced.glob("*.jaxexport"))
     assert stored
@@ -54,18 +55,18 @@ def test_stored_solver_gives_the_traced_fit_and_a_broken_file_is_replaced(traced
 
     with monkeypatch.context() as patch:
         patch.setattr(trace_cache, "export", no_tracing)
-        solve._compiled.cache_clear()
+        compiled._compiled.cache_clear()
         assert _fit() == uncached
     for path in stored:
         path.write_bytes(path.read_bytes()[:100])
-    solve._compiled.cache_clear()
+    compiled._compiled.cache_clear()
     assert _fit() == uncached
     assert all(trace_cache.load(traced, p.name) is not None for p in stored)
 
 
 def test_own_model_is_not_cached(traced):
     own = dataclasses.replace(MODELS["blinn-phong"], formula="a user's copy")
-    problem = solve.Problem(own, "ngan", solve_config(), 10, True)
+    problem = Problem(own, "ngan", solve_config(), 10, True)
     assert trace_cache.cache_key("newton", problem, (), False) is None
     registered = dataclasses.replace(problem, model=MODELS["blinn-phong"])
     key = trace_cache.cache_key("newton", registered, (), False)

@@ -1,0 +1,187 @@
+"""The exact Newton search of a column form's shape (the GGX models), driven from the host.
+
+Each point of the search is one pass over the rows (`fitting.column_sums`: the sums S with
+their first and second derivatives in the shape) and one small kernel that turns S into the
+projected loss with its exact gradient and Hessian in the shape (`loss_kernel`). The pass
+runs over chunks of CHUNK_ROWS rows, summed on the host, so that one compiled pass serves
+every data size of more than half that: a full-grid fit's thinned search and its polish on
+all rows compile it once. The steps are damped Newton steps (`_search`): the shapes of
+layered models (glTF's clear coat: metallic, two roughnesses and the coat weight) meet
+regions where the loss is not convex, and a step that does not lower the loss is retried
+closer to steepest descent, as a trust region does, instead of along the same direction.
+
+The kernels run through the caller's `run(kind, problem, a, b)` (`fitting.engine`), which
+compiles and memoises them (`fitting.compiled`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from . import column_sums
+from .newton import EXACT_SUM_RTOL, MAX_STEP
+from .prepare import FEATURE_FILLS, pad_to
+from .problem import Problem
+from .transforms import model_transforms, physical
+
+CHUNK_ROWS = 32768
+"""Rows per pass kernel call (data sets above half this size are padded to a multiple)."""
+ROW_KEYS = ("s2", "ya", "features")
+DAMPING_START = 1e-3
+DAMPING_FACTOR = 4.0
+REJECTIONS = 12
+"""A search that cannot lower the loss after this many ever more damped trials has
+converged (the damping then reaches about DAMPING_START * DAMPING_FACTOR^12, 1.7e4 times
+the Hessian's scale)."""
+
+
+def pass_kernel(u, chunk: dict, problem: Problem):
+    """(S, S_u, S_uu) of one chunk of rows at the shape u (`column_sums.column_sums`)."""
+    transforms = model_transforms(problem.model)
+    return column_sums.column_sums(problem, transforms, chunk, 2)(u)
+
+
+def loss_kernel(point: dict, data: dict, problem: Problem):
+    """The projected loss at the sums `point` (S, S_u, S_uu at u), its gradient and Hessian
+    in u, the linear solution (y, t) and the physical parameters."""
+    s, s_u, s_uu, u = point["s"], point["s_u"], point["s_uu"], point["u"]
+    value, f_s, f_ss, linear = column_sums.sums_loss_derivatives(problem, s)
+    value = value + data["energy"]
+    gradient = f_s @ s_u
+    hessian = s_u.T @ f_ss @ s_u + jnp.einsum("a,ajk->jk", f_s, s_uu)
+    transforms = model_transforms(problem.model)
+    shape = physical(transforms, dict(zip(problem.search_names, u, strict=True)), data)
+    coefficients = column_sums.coefficient_tuple(problem, linear)
+    return {
+        "value": value, "gradient": gradient, "hessian": hessian, "linear": linear,
+        "params": {**shape, **column_sums.linear_params(problem, coefficients)},
+    }  # fmt: skip
+
+
+def residual_kernel(point: dict, chunk: dict, problem: Problem):
+    """Sum of the squared projected residual of one chunk at the shape u and the linear
+    solution (y, t) (the exact loss of a near-exact fit, where the sums lose digits)."""
+    transforms = model_transforms(problem.model)
+    shape = physical(transforms, dict(zip(problem.search_names, point["u"], strict=True)), chunk)
+    coefficients = column_sums.coefficient_tuple(problem, point["linear"])
+    a = chunk["s2"]
+    r = chunk["ya"]
+    for c, e in zip(coefficients, column_sums.column_values(problem, shape, chunk), strict=True):
+        r = r - c[:, None] * (a * e)[None, :]
+    return jnp.sum(r * r)
+
+
+def _chunks(arrays: Mapping) -> list[dict]:
+    """The per-row arrays in chunks of CHUNK_ROWS rows (padded to a multiple of it), or as
+    one chunk when there are at most half as many rows (a thinned search's subsample, of
+    more rows than that, shares the kernel of the full set's chunks)."""
+    rows = {k: arrays[k] for k in ROW_KEYS}
+    n = len(arrays["s2"])
+    if n <= CHUNK_ROWS // 2:
+        return [rows]
+    if n % CHUNK_ROWS:
+        rows = pad_to(rows, n, -(-n // CHUNK_ROWS) * CHUNK_ROWS, FEATURE_FILLS)
+    total = len(rows["s2"])
+    return [
+        jax.tree_util.tree_map(lambda x, s=s: x[..., s : s + CHUNK_ROWS], rows)
+        for s in range(0, total, CHUNK_ROWS)
+    ]
+
+
+def column_newton(problem: Problem, u0: Mapping, arrays: Mapping, run: Callable) -> dict:
+    """The search from `u0` (unconstrained shape), with the outputs of `fitting.newton`'s
+    compiled search (u, params, loss, rmse, relative_error, steps, result)."""
+    names = problem.search_names
+    dtype = np.asarray(arrays["s2"]).dtype
+    chunks = _chunks(arrays)
+    energy = np.asarray(arrays["energy"], dtype)
+    constant = float(np.asarray(arrays.get("constant", 0.0)))
+    small = {"energy": energy}
+
+    def derivatives(u: np.ndarray) -> dict:
+        parts = [run("column-pass", problem, u, chunk) for chunk in chunks]
+        s, s_u, s_uu = (sum(p[i] for p in parts) for i in range(3))
+        point = {"s": s, "s_u": s_u, "s_uu": s_uu, "u": u}
+        return {**run("column-loss", problem, point, small), "point": point}
+
+    u_start = np.array([np.asarray(u0[n], dtype) for n in names], dtype)
+    u, steps, done, last = _search(derivatives, u_start, problem.solver, problem.max_steps)
+    # The loss and coefficients at u from the sums' expansion at the last point evaluated
+    # (u differs from it by 0 or by a last step below the tolerance): no pass.
+    point = last["point"]
+    delta = u - point["u"]
+    s = point["s"] + point["s_u"] @ delta
+    s = s + 0.5 * np.einsum("ajk,j,k->a", point["s_uu"], delta, delta)
+    at_u = {"s": s, "s_u": np.zeros_like(point["s_u"]), "s_uu": np.zeros_like(point["s_uu"]),
+            "u": u}  # fmt: skip
+    out = run("column-loss", problem, at_u, small)
+    loss = float(out["value"])
+    if loss <= EXACT_SUM_RTOL * float(energy):  # near an exact fit: sum the residual
+        exact = {"u": u, "linear": out["linear"]}
+        loss = sum(float(run("column-residual", problem, exact, c)) for c in chunks) + constant
+    params = {k: np.asarray(v) for k, v in out["params"].items()}
+    e = float(energy)
+    relative = math.sqrt(loss / e) if e > 0 else (0.0 if loss == 0 else math.inf)
+    result = optx.RESULTS.successful if done else optx.RESULTS.max_steps_reached
+    return {
+        "u": dict(zip(names, u, strict=True)), "params": params, "loss": loss,
+        "rmse": math.sqrt(max(loss, 0.0)), "relative_error": relative, "steps": steps,
+        "result": result, "bound_gradient": {},
+    }  # fmt: skip
+
+
+def damped_step(gradient: np.ndarray, hessian: np.ndarray, damping: float) -> np.ndarray:
+    """The Newton step of H + damping s I (s the largest |eigenvalue| of H), shifted to be
+    positive definite where it is not, at most MAX_STEP long (numpy, p <= 4)."""
+    eigenvalues, vectors = np.linalg.eigh(hessian)
+    scale = float(np.max(np.abs(eigenvalues))) or 1.0
+    shifted = np.maximum(eigenvalues + damping * scale, 1e-8 * scale)
+    step = -vectors @ ((vectors.T @ gradient) / shifted)
+    length = float(np.linalg.norm(step))
+    return step * min(1.0, MAX_STEP / length) if length > 0 else step
+
+
+def _search(derivatives, u: np.ndarray, solver, max_steps: int):
+    """The damped Newton search from `u`: (u, steps, converged, the derivatives at the
+    last point evaluated).
+
+    Each step is the Newton step of the Hessian damped by `damping` (`damped_step`): 0
+    after a step that lowered the loss (from DAMPING_START on, it is divided by
+    DAMPING_FACTOR), a trial that does not lower the loss multiplies it by DAMPING_FACTOR
+    (from DAMPING_START) and is tried again, up to REJECTIONS times in a row (then no step
+    lowers the loss: converged). Converged when an undamped step, taken or proposed, is
+    below atol + rtol |u|, or the gradient vanishes."""
+    half_pi = math.pi / 2
+
+    def tolerance(x):
+        return solver.atol + solver.rtol * float(np.max(np.abs(x)))
+
+    current = derivatives(u)
+    steps, damping, rejected = 0, 0.0, 0
+    while steps < max_steps:
+        gradient = np.asarray(current["gradient"], dtype=np.float64)
+        if not np.any(gradient):
+            return u, steps, True, current
+        step = damped_step(gradient, np.asarray(current["hessian"], dtype=np.float64), damping)
+        trial = np.clip(u + step, -half_pi, half_pi).astype(u.dtype)
+        small = float(np.max(np.abs(trial - u))) <= tolerance(u)
+        if small and damping == 0.0:  # a full Newton step below the tolerance: taken
+            return trial, steps + 1, True, current
+        candidate = derivatives(trial)
+        if float(candidate["value"]) < float(current["value"]):
+            u, current, steps, rejected = trial, candidate, steps + 1, 0
+            if small:
+                return u, steps, True, current
+            damping = damping / DAMPING_FACTOR if damping > DAMPING_START else 0.0
+        else:
+            rejected += 1
+            if rejected > REJECTIONS:
+                return u, steps + 1, True, current
+            damping = max(damping * DAMPING_FACTOR, DAMPING_START)
+    return u, steps, False, current
