@@ -1,6 +1,10 @@
 """The `brdf-fit` command line: one module per subcommand (`cli.cmd_<name>`), the shared
-options in `cli.options`, the entry point `cli.main.main`."""
+options in `cli.options`, the entry point `cli.app.main`."""
 
-from .main import COMMANDS, main
+from __future__ import annotations
 
-__all__ = ["COMMANDS", "main"]
+from brdf.lazy_names import package_names
+
+_SOURCES: dict[str, tuple[str, ...]] = {"app": ("COMMANDS", "main")}
+
+__getattr__, __dir__, __all__ = package_names(__name__, _SOURCES)

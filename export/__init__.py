@@ -1,226 +1,28 @@
 """Exports of fitted materials: shaders (GLSL, HLSL, BRDF Explorer), Direct3D 9 fixed-function
-materials and Mitsuba 3 BSDF elements, generated from a model name and its parameters.
+materials, Mitsuba 3 BSDF elements and glTF assets, generated from a model name and its
+parameters.
 
-`FORMATS` is the one registry (format name -> `ExportFormat`); `export_records` writes
-``<out_dir>/<material>.<model>.<suffix>`` for every selected params.json record. This package
-imports only `brdf`: scene lights and camera come in as plain records (`ExportOptions`).
+`FORMATS` (`export.formats`) is the one registry of formats; `export_records` writes them.
+This package imports only `brdf`; its names are imported on first use (`brdf.lazy_names`).
 """
 
 from __future__ import annotations
 
-import os
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
-from types import MappingProxyType
+from brdf.lazy_names import package_names
 
-from brdf import DataFormatError, InvalidParameterError, OutputError, UnknownNameError, get_model
+_SOURCES: dict[str, tuple[str, ...]] = {
+    "compile": ("ShaderCompileError", "ShaderToolMissingError"),
+    "formats": (
+        "FORMATS",
+        "ExportFormat",
+        "ExportOptions",
+        "ExportResult",
+        "export_records",
+        "get_format",
+        "safe_name",
+        "select_records",
+    ),
+    "shadings": ("SHADINGS", "check_shading"),
+}
 
-from .compile import ShaderCompileError, ShaderToolMissingError
-
-
-@dataclass(frozen=True)
-class ExportOptions:
-    """What a format may need beyond the record: the scene's name, lights and camera (d3d9)."""
-
-    scene: str = "three-lights"
-    lights: tuple = ()
-    camera: object = None
-
-
-@dataclass(frozen=True)
-class ExportFormat:
-    """A format: its name, the suffixes it writes and its writer
-    ``write(record, out_dir, stem, options) -> (paths, info)``."""
-
-    name: str
-    suffixes: tuple[str, ...]
-    description: str
-    write: Callable = field(repr=False)
-    models: tuple[str, ...] | None = None
-    """The models whose records the format takes (None: every model)."""
-
-
-@dataclass(frozen=True)
-class ExportResult:
-    """One written (material, model) export: its files and format-specific numbers."""
-
-    material: str
-    model: str
-    paths: tuple[Path, ...]
-    info: Mapping = field(default_factory=dict)
-
-
-def _glsl(record, out_dir, stem, options):
-    from .glsl import write_glsl
-
-    return write_glsl(record, out_dir, stem), {}
-
-
-def _hlsl(record, out_dir, stem, options):
-    from .hlsl import write_hlsl
-
-    return write_hlsl(record, out_dir, stem), {}
-
-
-def _brdf_explorer(record, out_dir, stem, options):
-    from .brdf_explorer import write_brdf_explorer
-
-    return write_brdf_explorer(record, out_dir, stem), {}
-
-
-def _mitsuba(record, out_dir, stem, options):
-    """The exact element plus the closest built-in; a record carrying a
-    `mitsuba_xml.MeasuredSubstitution` under ``"substitution"`` (put there by the caller that
-    measured it, e.g. ``brdf-fit export``) gets that measurement and candidate in the file."""
-    from .mitsuba_xml import MeasuredSubstitution, write_mitsuba
-
-    measured = record.get("substitution")
-    if not isinstance(measured, MeasuredSubstitution):
-        measured = None  # a params.json field of that name is not a measurement
-    paths = write_mitsuba(record, out_dir, stem, measured=measured)
-    return paths, ({"substitution": measured} if measured is not None else {})
-
-
-def _gltf(record, out_dir, stem, options):
-    from .gltf_asset import write_gltf
-
-    return write_gltf(record, out_dir, stem), {}
-
-
-def _d3d9(record, out_dir, stem, options):
-    from .d3d9 import write_d3d9
-
-    if options.camera is None or not options.lights:
-        raise InvalidParameterError("the d3d9 export needs the scene's lights and camera")
-    return write_d3d9(
-        record, out_dir, stem, lights=options.lights, camera=options.camera, scene=options.scene
-    )
-
-
-FORMATS: Mapping[str, ExportFormat] = MappingProxyType(
-    {
-        f.name: f
-        for f in (
-            ExportFormat(
-                "glsl",
-                (".brdf.glsl", ".vert", ".frag", ".gouraud.vert", ".gouraud.frag"),
-                "GLSL brdf() include and 330-core programs (per pixel and Gouraud)",
-                _glsl,
-            ),
-            ExportFormat(
-                "hlsl", (".brdf.hlsl", ".hlsl"), "HLSL brdf() and VSMain/PSMain (SM5)", _hlsl
-            ),
-            ExportFormat(
-                "brdf-explorer", (".brdf",), "Disney BRDF Explorer analytic .brdf", _brdf_explorer
-            ),
-            ExportFormat(
-                "d3d9",
-                (".d3d9.json",),
-                "Direct3D 9 fixed-function D3DMATERIAL9, D3DLIGHT9 and render states",
-                _d3d9,
-            ),
-            ExportFormat("mitsuba", (".xml",), "Mitsuba 3 <bsdf> element", _mitsuba),
-            ExportFormat(
-                "gltf",
-                (".gltf",),
-                "glTF 2.0 asset: the material on a UV sphere",
-                _gltf,
-                models=("gltf", "gltf-clearcoat"),
-            ),
-        )
-    }
-)
-"""Format name -> `ExportFormat`, in the order `brdf-fit export --help` lists them."""
-
-
-def get_format(name: str) -> ExportFormat:
-    try:
-        return FORMATS[name]
-    except KeyError:
-        raise UnknownNameError(
-            f"unknown export format {name!r} (choose from {', '.join(FORMATS)})"
-        ) from None
-
-
-def safe_name(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_" else "_" for c in str(name))
-
-
-def select_records(
-    records: Sequence[Mapping], *, material: str | None = None, model: str | None = None
-) -> list[Mapping]:
-    """Records of `material` and `model` (each None = all); `InvalidParameterError` when none."""
-    model_name = get_model(model).name if model else None
-    chosen = [
-        r
-        for r in records
-        if (material is None or r.get("material") == material)
-        and (model_name is None or r.get("model") == model_name)
-    ]
-    if not chosen:
-        have = sorted({f"{r.get('material')}/{r.get('model')}" for r in records})
-        raise InvalidParameterError(
-            f"no params record matches material={material or '*'} model={model or '*'} "
-            f"(records: {', '.join(have) or 'none'})"
-        )
-    return chosen
-
-
-def export_records(
-    records: Sequence[Mapping],
-    fmt: str,
-    out_dir: str | os.PathLike,
-    *,
-    options: ExportOptions = ExportOptions(),
-    force: bool = True,
-) -> list[ExportResult]:
-    """Write format `fmt` for every record; validated before the first file is written."""
-    export_format = get_format(fmt)
-    stems = []
-    for r in records:
-        try:
-            model = get_model(r["model"])
-            model.validate(r["params"])
-        except KeyError as exc:
-            raise DataFormatError(f"params record has no {exc}") from None
-        if export_format.models is not None and model.name not in export_format.models:
-            raise InvalidParameterError(
-                f"the {fmt} export takes records of {', '.join(export_format.models)} only; "
-                f"{r.get('material')}/{model.name} is not one (fit with --models "
-                f"{','.join(export_format.models)}, or select records with --model)"
-            )
-        stems.append(f"{safe_name(r.get('material', 'material'))}.{safe_name(r['model'])}")
-    if len(set(stems)) != len(stems):
-        raise DataFormatError("several records share a (material, model): select one with --model")
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"{out}: cannot create the output directory ({exc.strerror})") from exc
-    if not force:
-        for stem in stems:
-            for suffix in export_format.suffixes:
-                if (out / f"{stem}{suffix}").exists():
-                    raise OutputError(f"{out / (stem + suffix)}: already exists (use --force)")
-    results = []
-    for record, stem in zip(records, stems, strict=True):
-        paths, info = export_format.write(record, out, stem, options)
-        results.append(
-            ExportResult(str(record.get("material")), record["model"], tuple(paths), info)
-        )
-    return results
-
-
-__all__ = [
-    "FORMATS",
-    "ExportFormat",
-    "ExportOptions",
-    "ExportResult",
-    "ShaderCompileError",
-    "ShaderToolMissingError",
-    "export_records",
-    "get_format",
-    "safe_name",
-    "select_records",
-]
+__getattr__, __dir__, __all__ = package_names(__name__, _SOURCES)

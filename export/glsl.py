@@ -23,12 +23,12 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from brdf import InvalidParameterError, get_model
+from brdf import get_model
 
 from .albedo import albedo_table
 from .shader_source import PRELUDE, brdf_body, const_name, format_float
+from .shadings import check_shading
 
-SHADINGS = ("pixel", "gouraud", "flat")
 MAX_LIGHTS = 4
 """Lights of each kind a program takes (uniform array length)."""
 
@@ -198,14 +198,6 @@ def albedo_constants(table: np.ndarray) -> str:
         f"const int BRDF_ALBEDO_SIZE = {len(table)};\n"
         f"const vec3 BRDF_ALBEDO[{len(table)}] = vec3[](\n    {rows});\n"
     )
-
-
-def check_shading(shading: str) -> str:
-    if shading not in SHADINGS:
-        raise InvalidParameterError(
-            f"shading must be one of {', '.join(SHADINGS)}, got {shading!r}"
-        )
-    return shading
 
 
 def assemble_program(shade_source: str, shading: str, *, es: bool = False) -> tuple[str, str]:

@@ -2,40 +2,23 @@
 squares (optimistix, variable projection), and the parameter tables a fit writes.
 
 `fit(model, data, options)` is the entry point (see `fitting.engine`). Names are imported on
-first use, so that importing this package (or `fitting.options`) does not load JAX.
+first use (`brdf.lazy_names`), so that importing this package (or `fitting.options`) does not
+load JAX.
 """
 
 from __future__ import annotations
 
-import importlib
+from brdf.lazy_names import package_names
 
-_EXPORTS = {
-    "FitOptions": "options",
-    "DEFAULT_MAX_STEPS": "options",
-    "DEFAULT_RESTARTS": "options",
-    "PRECISIONS": "options",
-    "METRICS": "metrics",
-    "DEFAULT_GRAZING_CUTOFF_DEG": "metrics",
-    "SOLVERS": "solvers",
-    "DEFAULT_SOLVER": "solvers",
-    "FitResult": "result",
-    "STATUSES": "result",
-    "fit": "engine",
-    "fit_many": "engine",
-    "as_samples": "engine",
-    "fitted_mask": "prepare",
-    "fit_rows": "prepare",
-    "enable_compilation_cache": "cache",
-    "read_params": "tables",
-    "write_tables": "tables",
-    "params_markdown": "tables",
-    "params_json": "tables",
+_SOURCES: dict[str, tuple[str, ...]] = {
+    "cache": ("enable_compilation_cache",),
+    "engine": ("as_samples", "fit", "fit_many"),
+    "metrics": ("DEFAULT_GRAZING_CUTOFF_DEG", "METRICS"),
+    "options": ("DEFAULT_MAX_STEPS", "DEFAULT_RESTARTS", "FitOptions", "PRECISIONS"),
+    "prepare": ("fit_rows", "fitted_mask"),
+    "result": ("STATUSES", "FitResult"),
+    "solvers": ("DEFAULT_SOLVER", "SOLVERS"),
+    "tables": ("params_json", "params_markdown", "read_params", "write_tables"),
 }
 
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__, __dir__, __all__ = package_names(__name__, _SOURCES)

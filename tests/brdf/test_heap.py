@@ -46,7 +46,7 @@ def test_one_arena_serves_every_thread():
 def test_the_cli_asks_for_one_arena_before_any_command(monkeypatch, capsys):
     calls = []
     monkeypatch.setattr(
-        importlib.import_module("cli.main"), "use_one_arena", lambda: calls.append(True) or True
+        importlib.import_module("cli.app"), "use_one_arena", lambda: calls.append(True) or True
     )
     assert main(["models"]) == 0
     assert calls == [True]

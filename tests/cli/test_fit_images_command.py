@@ -2,20 +2,19 @@
 
 from __future__ import annotations
 
-import importlib
 import re
 
 import numpy as np
 import pytest
 from scene_files import point_light_xml
 
+from cli import main
 from fitting import read_params
 from scenes import model_bsdf_dict, write_exr, write_png
 from scenes.photo_scenes import render_view
 
 TRUTH = {"kd": [0.3, 0.2, 0.1], "ks": 0.4, "exponent": 60.0}
 SIZE = (32, 32)
-cli_main = importlib.import_module("cli.main")
 
 SCENE_XML = point_light_xml()
 
@@ -46,7 +45,7 @@ def files(tmp_path_factory):
 
 def test_cli_fit_images_writes_tables_and_mask(files, tmp_path, capsys):
     out = tmp_path / "out"
-    code = cli_main.main([
+    code = main([
         "fit-images", str(files / "lamp.exr"), f"{files / 'grazing.exr'}@grazing",
         "--scene", str(files / "lamp.xml"), "--models", "lambert,blinn-phong",
         "--out-dir", str(out), "--quiet",
@@ -67,7 +66,7 @@ def test_cli_fit_images_writes_tables_and_mask(files, tmp_path, capsys):
 
 def test_cli_fit_images_png_decoded_as_srgb_with_clipped_pixels_dropped(files, tmp_path, capsys):
     out = tmp_path / "out"
-    code = cli_main.main([
+    code = main([
         "fit-images", str(files / "lamp.png"), "--scene", str(files / "lamp.xml"),
         "--models", "blinn-phong", "--exposure", "1.5", "--out-dir", str(out), "--quiet",
     ])  # fmt: skip
@@ -81,7 +80,7 @@ def test_cli_fit_images_png_decoded_as_srgb_with_clipped_pixels_dropped(files, t
 
 def test_cli_fit_images_white_reference_exposure(files, tmp_path):
     out = tmp_path / "out"
-    code = cli_main.main([
+    code = main([
         "fit-images", str(files / "lamp2.exr"), "--scene", str(files / "lamp.xml"),
         "--models", "lambert", "--white-reference", str(files / "white.exr"),
         "--out-dir", str(out), "--quiet",
@@ -106,7 +105,7 @@ def test_cli_fit_images_white_reference_exposure(files, tmp_path):
 )
 def test_cli_fit_images_bad_input_exit_2(files, tmp_path, capsys, image, extra, problem):
     out = tmp_path / "out"
-    code = cli_main.main([
+    code = main([
         "fit-images", str(files / image), "--scene", str(files / "lamp.xml"),
         "--models", "lambert", "--out-dir", str(out), "--quiet", *extra,
     ])  # fmt: skip
@@ -117,7 +116,7 @@ def test_cli_fit_images_bad_input_exit_2(files, tmp_path, capsys, image, extra, 
 
 
 def test_cli_fit_images_needs_a_scene(files, tmp_path, capsys):
-    code = cli_main.main(["fit-images", str(files / "lamp.exr"), "--out-dir", str(tmp_path)])
+    code = main(["fit-images", str(files / "lamp.exr"), "--out-dir", str(tmp_path)])
     assert code == 2
     assert "no scene" in capsys.readouterr().err
 
@@ -127,12 +126,12 @@ def test_cli_fit_images_help_and_argument_errors_import_nothing_heavy():
     import sys
 
     probe = (
-        "import importlib, sys\n"
-        "m = importlib.import_module('cli.main')\n"
+        "import sys\n"
+        "from cli import main\n"
         "codes = []\n"
         "for argv in (['fit-images', '--help'], ['fit-images', 'a.exr', '--out-dir', 'x', '--steps', '0']):\n"
         "    try:\n"
-        "        codes.append(m.main(argv))\n"
+        "        codes.append(main(argv))\n"
         "    except SystemExit as exc:\n"
         "        codes.append(exc.code)\n"
         "heavy = [x for x in ('jax', 'mitsuba', 'drjit', 'matplotlib') if x in sys.modules]\n"
@@ -147,7 +146,7 @@ def test_cli_fit_images_fit_flags_reach_the_samples_fit(files, tmp_path):
     out = tmp_path / "out"
     flags = ["--metric", "log", "--solver", "bfgs", "--restarts", "0", "--max-steps", "40",
              "--precision", "float32", "--grazing-cutoff", "70", "--seed", "3"]  # fmt: skip
-    code = cli_main.main([
+    code = main([
         "fit-images", str(files / "lamp.exr"), "--scene", str(files / "lamp.xml"),
         "--models", "blinn-phong", "--out-dir", str(out), "--quiet", *flags,
     ])  # fmt: skip

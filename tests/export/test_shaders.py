@@ -10,7 +10,7 @@ import pytest
 from fitted_examples import FITTED, fitted
 
 from brdf import MODELS
-from export import FORMATS, export_records
+from export import FORMATS, SHADINGS, export_records
 from export.brdf_explorer import brdf_explorer_source, shader_block, uniform_declarations
 from export.compile import (
     ShaderCompileError,
@@ -21,7 +21,7 @@ from export.compile import (
     spirv_to_glsl,
     tool_path,
 )
-from export.glsl import SHADINGS, brdf_include, program_sources
+from export.glsl import brdf_include, program_sources
 from export.hlsl import brdf_include as hlsl_include
 from export.hlsl import program_source as hlsl_program
 from scenes.gl import transform_feedback

@@ -9,10 +9,10 @@ from brdf import DEFAULT_MODELS
 from brdf.errors import InvalidParameterError
 from fitting import FitOptions
 from scenes import RenderSettings, resolve_reference
-from scenes.sources import load_reflectance
 from scenes.usage import compute_usage
+from scenes.sources import load_reflectance
+from studies.scene_aware import scene_study
 from studies.scene_fit import USAGE_FLOOR, fit_for_scene, scene_data, scene_weights
-from studies.scene_study import scene_study
 from studies.selection import DEFAULT_TOLERANCE, parse_tolerance, select_model
 
 STRIDE = 6
