@@ -17,7 +17,7 @@ Fresnel). alpha_c is floored at `brdf.gltf.ALPHA_FLOOR`, as the base's alpha.
 The coat's Fresnel reads N.V alone, so the model is not reciprocal:
 f(wi, wo) - f(wo, wi) = clearcoat (F_c(wo) - F_c(wi)) (clearcoat_brdf - material), which
 vanishes only where cos theta_i = cos theta_o. The direction that takes F_c is the camera
-side: a Mitsuba plugin passes Mitsuba's ``si.wi`` as `wo` (`scenes.plugins`), a shader
+side: a Mitsuba plugin passes Mitsuba's ``si.wi`` as `wo` (`scenes.mitsuba.plugins`), a shader
 passes V as `wo`. What the specification buys with N.V is that the view-side albedo, the
 integral of f cos theta_i over wi, is a convex mix of the two layers' albedos.
 """

@@ -56,8 +56,8 @@ def run(args: argparse.Namespace) -> int:
     records = select_records(read_params(args.params), material=args.material, model=args.model)
     substitutions = []
     if measure:
+        from scenes.mitsuba.substitution import measure_substitution
         from scenes.settings import RenderSettings
-        from scenes.substitution import measure_substitution
 
         settings = RenderSettings(args.spp, args.resolution, args.seed)
         measured_records = []
@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
             )
         print(line)
     if substitutions:
-        from scenes.substitution import substitution_line
+        from scenes.mitsuba.substitution import substitution_line
 
         for sub in substitutions:
             if sub.chosen is None and sub.reason:

@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
         check_scene(scene)
     from brdf.outputs import prepare_output_dir, write_image_png  # after the cheap checks
     from fitting import enable_compilation_cache, params_markdown, write_tables
-    from scenes.diff_render import RenderFitSettings
+    from scenes.photo.diff_render import RenderFitSettings
     from studies.image_fit import IMAGE_GRAZING_CUTOFF_DEG, ImageFitSettings, fit_images
 
     fit_options = options.fit_options(args, grazing_default=IMAGE_GRAZING_CUTOFF_DEG)

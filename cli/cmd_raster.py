@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from export import select_records
     from fitting import read_params
     from scenes.raster import RasterOptions
-    from scenes.raster_outputs import raster_records
+    from scenes.raster.outputs import raster_records
 
     records = select_records(read_params(args.fit), material=args.material, model=args.model)
     raster_options = RasterOptions(
@@ -86,7 +86,7 @@ def _mach_bands(records, raster_options, out_dir) -> list:
     from pathlib import Path
 
     from brdf.outputs import prepare_output_dir, write_text_atomic
-    from scenes.mach_bands import mach_bands, write_mach_figure
+    from scenes.raster.mach import mach_bands, write_mach_figure
 
     paths = []
     summaries = []

@@ -41,8 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from scenes.usage import compute_usage, write_usage
-    from scenes.usage_plot import write_usage_plot
+    from scenes.mitsuba.usage import compute_usage, write_usage
+    from scenes.mitsuba.usage_plot import write_usage_plot
 
     if not str(args.out).lower().endswith(".npz"):
         raise InvalidParameterError(f"--out: {args.out!r} must end in .npz")

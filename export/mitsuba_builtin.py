@@ -2,7 +2,7 @@
 
 For ``ggx``, ``gltf``, ``gltf-clearcoat`` and ``ggx-two-lobe`` the file also carries the
 closest *built-in* Mitsuba BSDF, which stock Mitsuba loads without the toolkit. It is not exact, so
-`builtin_candidates` lists the candidate substitutions and ``scenes.substitution`` renders
+`builtin_candidates` lists the candidate substitutions and ``scenes.mitsuba.substitution`` renders
 them against the plugin and keeps the one with the lower in-scene error:
 
 - ``ggx`` -> ``roughconductor`` (``distribution`` ggx, ``alpha`` = roughness,

@@ -105,7 +105,7 @@ def _comment_safe(text: str) -> str:
 
 @dataclass(frozen=True)
 class MeasuredSubstitution:
-    """What `scenes.substitution` measured, for the file's comment: the chosen candidate's
+    """What `scenes.mitsuba.substitution` measured, for the file's comment: the chosen candidate's
     label, one (scene, relative L2, PSNR in dB or None for inf) per scene, and the render
     settings in words (e.g. ``64x64, 16 spp, seed 0``)."""
 
@@ -154,7 +154,7 @@ def mitsuba_file_text(
         _measured_text(measured)
         if measured is not None
         else "not measured (brdf-fit export, format mitsuba, measures it; or call "
-        "scenes.substitution.measure_substitution)"
+        "scenes.mitsuba.substitution.measure_substitution)"
     )
     # an id with "--" (safe_name keeps hyphens) cannot sit in a comment: its second hyphen
     # becomes the character reference &#45;, which is a hyphen again once uncommented

@@ -1,30 +1,24 @@
-"""The Mitsuba side: data synthesis, plugins, scenes, renders, comparisons and scene usage.
+"""Scenes and what is done in them, in three rooms around the shared scene definitions.
 
-Mitsuba is loaded only when a function here first needs it (`load_mitsuba`). The names
-below are imported from their modules on first use (PEP 562), so that a command that needs
-one small module (`brdf-fit materials`: `scenes.catalog`) does not import the others.
+- `scenes.mitsuba`: Mitsuba 3 (the one variant loader, plugins, gonioreflectometer, renders,
+  comparisons, built-in substitution, scene usage);
+- `scenes.raster`: the OpenGL pipeline beside Mitsuba;
+- `scenes.photo`: photographs of a sample, their pixels, fits by differentiable rendering.
+
+At the top: the scenes (`scene_defs`), the catalog materials, the data specs and the data
+they load (`specs`, `sources`), render settings, and image files, errors and figures
+(`images`, `image_grid`). This package publishes its own names and every room's
+(`brdf.lazy_names`); each is imported from its module on first use, so that a command that
+needs one small module (`brdf-fit materials`: `scenes.catalog`) does not import the others,
+and Mitsuba is loaded only when a function first needs it (`load_mitsuba`).
 """
 
 from __future__ import annotations
 
-import sys
-import types
-
 from brdf.lazy_names import package_names
 
 _SOURCES: dict[str, tuple[str, ...]] = {
-    "_mitsuba": ("VARIANT", "load_mitsuba"),
     "catalog": ("CATALOG", "Material", "get_material"),
-    "compare": (
-        "Comparison",
-        "RenderedComparison",
-        "compare",
-        "errors_markdown",
-        "render_comparison",
-        "select_fits",
-        "write_errors",
-    ),
-    "gonio": ("eval_bsdf", "measure_merl", "measure_samples"),
     "images": (
         "error_map",
         "image_errors",
@@ -38,29 +32,11 @@ _SOURCES: dict[str, tuple[str, ...]] = {
         "write_png",
         "write_side_by_side",
     ),
-    "plugins": ("model_bsdf_dict", "register_plugins", "table_bsdf_dict"),
-    "render": ("Reference", "render", "resolve_reference", "table_reference"),
     "scene_defs": ("DEFAULT_SCENE", "SCENES", "SceneSpec", "get_scene", "parse_scene_list"),
     "settings": ("RenderSettings", "check_resolution", "check_spp"),
     "sources": ("fit_data", "load_data", "load_reflectance", "load_table", "synthesize"),
-    "substitution": ("Substitution", "measure_substitution"),
-    "usage": ("SceneUsage", "compute_usage", "load_usage", "read_usage", "write_usage"),
 }
-_NAMED_LIKE_A_MODULE = frozenset(n for names in _SOURCES.values() for n in names if n in _SOURCES)
 
-
-class _Package(types.ModuleType):
-    """The import system sets each imported submodule as an attribute of its package; the
-    functions named like their modules (`compare`, `render`) keep those names instead (the
-    modules stay importable: `from scenes.render import ...`)."""
-
-    def __setattr__(self, name: str, value) -> None:
-        if name in _NAMED_LIKE_A_MODULE and isinstance(value, types.ModuleType):
-            return
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package
-
-
-__getattr__, __dir__, __all__ = package_names(__name__, _SOURCES)
+__getattr__, __dir__, __all__ = package_names(
+    __name__, _SOURCES, subpackages=("mitsuba", "photo", "raster")
+)

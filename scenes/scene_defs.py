@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 
 from brdf.errors import InvalidParameterError, UnknownNameError
 
-from ._mitsuba import load_mitsuba
+from .mitsuba.loader import load_mitsuba
 
 if TYPE_CHECKING:  # numpy is imported where it is used: `brdf-fit scenes` needs none
     import numpy as np

@@ -13,7 +13,7 @@ from brdf.errors import InvalidParameterError
 from brdf.merl import MERLTable, read_merl
 from brdf.samples import Samples, read_samples
 
-from .gonio import measure_merl, measure_samples
+from .mitsuba.gonio import measure_merl, measure_samples
 from .specs import data_path
 
 

@@ -1,6 +1,6 @@
 """Data specs checked without numerics (so that a command refuses a bad one at once): data
 file paths, catalog material names, and Mitsuba BSDF dicts as mappings, JSON text or .json
-files. Nothing here imports numpy, JAX or Mitsuba (`scenes.gonio` loads and measures)."""
+files. Nothing here imports numpy, JAX or Mitsuba (`scenes.mitsuba.gonio` loads and measures)."""
 
 from __future__ import annotations
 
@@ -204,7 +204,7 @@ def unknown_scene(text: str) -> UnknownNameError:
 
 def check_scene(spec: object, *, usage: bool = False) -> None:
     """Check a scene spec without loading it: a built-in scene name or a Mitsuba .xml file
-    (the forms `scenes.usage` loads), and with `usage` a usage .npz file."""
+    (the forms `scenes.mitsuba.usage` loads), and with `usage` a usage .npz file."""
     text = os.fspath(spec)
     if text in SCENES:
         return

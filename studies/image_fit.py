@@ -2,12 +2,12 @@
 
 Two methods (`METHODS`):
 
-- ``samples`` (default): every usable pixel (`scenes.photo_pixels`: covered by the object,
+- ``samples`` (default): every usable pixel (`scenes.photo.pixels`: covered by the object,
   not saturated, not in shadow, lit by exactly one point, spot or directional light, as in
   Marschner et al. 1999) gives a reflectance sample ``f_r = pixel / (exposure E cos)`` at
   its (wi, wo); the samples of all images are fitted jointly by `fitting.fit` (variable
   projection applies; the weights make the ``ngan`` metric the image's squared error).
-- ``render``: differentiable rendering (`scenes.diff_render`): the model's plugin on the
+- ``render``: differentiable rendering (`scenes.photo.diff_render`): the model's plugin on the
   object, prb, Adam on the masked image MSE; for area and environment lights and
   interreflection, which the samples method cannot model.
 
@@ -31,8 +31,9 @@ from brdf.errors import FitError, InvalidParameterError
 from brdf.registry import get_model
 from brdf.samples import Samples
 from fitting import FitOptions, FitResult, fit
-from scenes.diff_render import RenderFitSettings, RenderView, fit_by_rendering
-from scenes.photo_pixels import (
+from scenes.photo.diff_render import RenderFitSettings, RenderView, fit_by_rendering
+from scenes.photo.photographs import Photograph, encoding_note, read_photograph
+from scenes.photo.pixels import (
     REASONS,
     ViewGeometry,
     classify,
@@ -42,7 +43,6 @@ from scenes.photo_pixels import (
     reason_counts,
     trace_view,
 )
-from scenes.photographs import Photograph, encoding_note, read_photograph
 
 METHODS = ("samples", "render")
 SHADOW_LEVEL_WARNING = 0.02
@@ -58,8 +58,8 @@ class ImageFitSettings:
     """How images are read and fitted besides the fit options.
 
     object_id: the object in scenes with several shapes. saturation: clip level override
-    (linear units; default per image type, `scenes.photographs`). centre_correction: the
-    samples method's pixel-centre correction (`scenes.photo_pixels`). render: the render
+    (linear units; default per image type, `scenes.photo.photographs`). centre_correction: the
+    samples method's pixel-centre correction (`scenes.photo.pixels`). render: the render
     method's settings.
     """
 

@@ -271,7 +271,7 @@ def _real_time(name: str, fits, plan: ReportPlan, comparison, out: Path, figures
     """The best model drawn through OpenGL in the first scene beside its Mitsuba render: the
     figure (raster | Mitsuba | error, drawn by `draw`) and its errors."""
     from scenes.raster import RasterOptions, rasterize
-    from scenes.raster_outputs import comparison_figure
+    from scenes.raster.outputs import comparison_figure
 
     model = best_model(fits)
     scene = plan.scenes[0]

@@ -64,7 +64,7 @@ def scene_weights(
 ) -> np.ndarray:
     """Extra per-sample weights (N,) for a scene: ``density * (2 pi)^2 + floor``.
 
-    `usage` is a `scenes.usage.SceneUsage`; `kind` "error" uses its `error_weights` grid,
+    `usage` is a `scenes.mitsuba.usage.SceneUsage`; `kind` "error" uses its `error_weights` grid,
     "usage" its contribution grid. Samples made by `MERLTable.to_samples` (metadata
     ``grid == "merl"``) get their block's density; other samples their nearest cell's.
     """

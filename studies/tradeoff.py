@@ -4,7 +4,7 @@ For one material (default: gold-metallic-paint, a principled metal under a clear
 lobes) and one model, `run_tradeoff` fits a base configuration and one-at-a-time variations:
 
 - "density":   MERL grid strides (1 = full grid, 2, 4, 8 per axis) and N scattered samples
-               (uniform pairs measured with `scenes.gonio.measure_samples`, 1e3 .. 1e6);
+               (uniform pairs measured with `scenes.mitsuba.gonio.measure_samples`, 1e3 .. 1e6);
 - "precision": float32 against the base float64;
 - "solver":    the four solvers (the base uses Levenberg-Marquardt);
 - "max_steps": iteration caps;
@@ -183,7 +183,7 @@ class _Renderer:
 
     def errors(self, model: str, params: Mapping, spp: int) -> tuple[float, float, float]:
         from scenes import psnr, render, rmse
-        from scenes.plugins import model_bsdf_dict
+        from scenes.mitsuba.plugins import model_bsdf_dict
 
         t0 = time.perf_counter()
         image = render(self.scene, model_bsdf_dict(model, params), spp=spp,
@@ -280,7 +280,7 @@ def run_tradeoff(
     """Measure the sweep (see the module docstring) and mark the two Pareto fronts:
     fit time against full-table loss (`pareto_loss`) and against render RMSE
     (`pareto_render`)."""
-    from scenes.gonio import measure_samples
+    from scenes.mitsuba.gonio import measure_samples
     from scenes.sources import load_table
 
     model_name = get_model(model).name

@@ -441,14 +441,14 @@ def test_write_samples_round_trip_still_exact(tmp_path):
     ],
 )
 def test_resolve_bsdf_validates_where_json_enters(spec, message):
-    from scenes.gonio import resolve_bsdf
+    from scenes.mitsuba.gonio import resolve_bsdf
 
     with pytest.raises(InvalidParameterError, match=message):
         resolve_bsdf(spec)
 
 
 def test_resolve_bsdf_mapping_with_nan_and_fifo_texture(tmp_path):
-    from scenes.gonio import resolve_bsdf
+    from scenes.mitsuba.gonio import resolve_bsdf
 
     with pytest.raises(InvalidParameterError, match="not plain JSON"):
         resolve_bsdf({"type": "roughconductor", "alpha": float("nan")})
@@ -461,7 +461,7 @@ def test_resolve_bsdf_mapping_with_nan_and_fifo_texture(tmp_path):
 
 
 def test_bsdf_json_file_name_is_sanitised(tmp_path):
-    from scenes.gonio import resolve_bsdf
+    from scenes.mitsuba.gonio import resolve_bsdf
 
     path = tmp_path / "..json"
     path.write_text('{"type": "diffuse"}')

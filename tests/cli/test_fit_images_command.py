@@ -11,7 +11,7 @@ from scene_files import point_light_xml
 from cli import main
 from fitting import read_params
 from scenes import model_bsdf_dict, write_exr, write_png
-from scenes.photo_scenes import render_view
+from scenes.photo.views import render_view
 
 TRUTH = {"kd": [0.3, 0.2, 0.1], "ks": 0.4, "exponent": 60.0}
 SIZE = (32, 32)

@@ -439,7 +439,7 @@ def test_fuzz_npz_reader(tmp_path):
 
 
 def test_fuzz_bsdf_json(tmp_path):
-    from scenes.gonio import resolve_bsdf
+    from scenes.mitsuba.gonio import resolve_bsdf
 
     rng = np.random.default_rng(SEED + 3)
     results = []

@@ -1,5 +1,5 @@
 """The Mitsuba export's closest built-in BSDF: the file, the mapping, and the in-scene error of
-the substitution (`scenes.substitution`)."""
+the substitution (`scenes.mitsuba.substitution`)."""
 
 from __future__ import annotations
 
@@ -151,7 +151,7 @@ def test_principled_takes_an_optional_clear_coat():
 
 def test_substitution_error_is_small_for_a_conductor_and_large_for_a_mismatch():
     from scenes import RenderSettings
-    from scenes.substitution import measure_substitution
+    from scenes.mitsuba.substitution import measure_substitution
 
     settings = RenderSettings(**SMALL)
     near = measure_substitution({"material": "gold", "model": "ggx", "params": GOLD_GGX},
@@ -170,7 +170,7 @@ def test_substitution_error_is_small_for_a_conductor_and_large_for_a_mismatch():
 
 def test_a_glTF_clear_coat_is_closer_as_a_ggx_coat_than_as_principled_s_own():
     from scenes import RenderSettings
-    from scenes.substitution import measure_substitution
+    from scenes.mitsuba.substitution import measure_substitution
 
     params = {"base_color": [0.6, 0.35, 0.08], "metallic": 0.9, "roughness": 0.45,
               "clearcoat": 0.8, "clearcoat_roughness": 0.12}  # fmt: skip

@@ -24,7 +24,7 @@ from export.compile import (
 from export.glsl import brdf_include, program_sources
 from export.hlsl import brdf_include as hlsl_include
 from export.hlsl import program_source as hlsl_program
-from scenes.gl import transform_feedback
+from scenes.raster.gl import transform_feedback
 
 HORIZON = np.pi / 2
 

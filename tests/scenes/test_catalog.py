@@ -9,7 +9,7 @@ import pytest
 
 from brdf.errors import UnknownNameError
 from scenes.catalog import CATALOG, FAMILIES, get_material
-from scenes.gonio import eval_bsdf, sample_pairs
+from scenes.mitsuba.gonio import eval_bsdf, sample_pairs
 
 
 def test_catalog_size_and_families():

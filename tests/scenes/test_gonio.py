@@ -21,7 +21,13 @@ from brdf.merl import (
     write_merl,
 )
 from brdf.samples import Samples, write_samples
-from scenes.gonio import eval_bsdf, measure_merl, measure_samples, resolve_bsdf, sample_pairs
+from scenes.mitsuba.gonio import (
+    eval_bsdf,
+    measure_merl,
+    measure_samples,
+    resolve_bsdf,
+    sample_pairs,
+)
 from scenes.sources import load_data, load_reflectance, load_table
 
 CONDUCTOR = {"type": "roughconductor", "material": "Au", "alpha": 0.2, "distribution": "ggx"}

@@ -10,8 +10,9 @@ from scene_files import point_light_xml
 
 from brdf import DataFormatError, InvalidParameterError, get_model
 from scenes import model_bsdf_dict, render, write_exr
-from scenes.diff_render import RenderFitSettings, RenderView, fit_by_rendering
-from scenes.photo_pixels import (
+from scenes.photo.diff_render import RenderFitSettings, RenderView, fit_by_rendering
+from scenes.photo.photographs import read_photograph, srgb_to_linear
+from scenes.photo.pixels import (
     REASONS,
     centre_values,
     classify,
@@ -21,8 +22,7 @@ from scenes.photo_pixels import (
     reason_counts,
     trace_view,
 )
-from scenes.photo_scenes import render_view
-from scenes.photographs import read_photograph, srgb_to_linear
+from scenes.photo.views import render_view
 
 BLINN = {"kd": [0.3, 0.2, 0.1], "ks": 0.4, "exponent": 60.0}
 SIZE = (32, 32)

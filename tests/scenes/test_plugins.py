@@ -10,7 +10,7 @@ import pytest
 
 from brdf import MODELS, InvalidParameterError
 from scenes import load_mitsuba
-from scenes.plugins import (
+from scenes.mitsuba.plugins import (
     TABLE_PLUGIN,
     merl_index,
     model_bsdf_dict,
@@ -156,7 +156,7 @@ def test_plugin_sampling_chi2(mi, model_name, theta_deg, tmp_path, monkeypatch):
 def test_gonio_of_the_clearcoat_plugin_is_the_model_not_its_transpose(mi):
     """The virtual gonioreflectometer (si.wi = view) measures f(wi, wo) of the plugin of a
     model that is not reciprocal, and that differs from f(wo, wi) by far more than float32."""
-    from scenes.gonio import eval_bsdf
+    from scenes.mitsuba.gonio import eval_bsdf
 
     rng = np.random.default_rng(7)
     wi, wo = random_directions(rng, 4000), random_directions(rng, 4000)

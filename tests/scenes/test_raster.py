@@ -16,11 +16,11 @@ from fitted_examples import FITTED, fitted
 from brdf import MODELS, InvalidParameterError
 from export.d3d9_equations import d3d9_lighting
 from scenes import image_errors, model_bsdf_dict, render
-from scenes.gl import OpenGLUnavailableError, gl_context
-from scenes.mach_bands import mach_bands, measure_profile
-from scenes.raster import RasterOptions, program_for, rasterize, vertex_colours
-from scenes.raster_lighting import d3d9_uniforms
-from scenes.raster_outputs import raster_records
+from scenes.raster.gl import OpenGLUnavailableError, gl_context
+from scenes.raster.lighting import d3d9_uniforms
+from scenes.raster.mach import mach_bands, measure_profile
+from scenes.raster.outputs import raster_records
+from scenes.raster.pipeline import RasterOptions, program_for, rasterize, vertex_colours
 from scenes.scene_defs import get_scene
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -23,7 +23,7 @@ from scenes import (
     tone_map,
     write_exr,
 )
-from scenes.plugins import model_bsdf_dict, register_plugins, table_bsdf_dict
+from scenes.mitsuba.plugins import model_bsdf_dict, register_plugins, table_bsdf_dict
 from scenes.scene_defs import SCENES, parse_scene_list
 
 TINY = {"spp": 4, "resolution": (32, 32), "seed": 7}

@@ -8,7 +8,7 @@ import pytest
 from brdf.errors import DataFormatError, InvalidParameterError, UnknownNameError
 from brdf.merl import half_diff_angles
 from cli import main
-from scenes.usage import accumulate_pairs, compute_usage, read_usage, write_usage
+from scenes.mitsuba.usage import accumulate_pairs, compute_usage, read_usage, write_usage
 
 SMALL = {"resolution": (24, 24), "rays_per_pixel": 2, "light_samples": 4}
 

@@ -9,8 +9,8 @@ from scene_files import point_light_xml
 from brdf import InvalidParameterError
 from fitting import FitResult
 from scenes import model_bsdf_dict
-from scenes.diff_render import RenderFitSettings
-from scenes.photo_scenes import render_view
+from scenes.photo.diff_render import RenderFitSettings
+from scenes.photo.views import render_view
 from studies.image_fit import ImageFitSettings, calibrate_exposure, fit_images
 
 TRUTH = {"kd": [0.3, 0.2, 0.1], "ks": 0.4, "exponent": 60.0}

@@ -9,7 +9,7 @@ from brdf import DEFAULT_MODELS
 from brdf.errors import InvalidParameterError
 from fitting import FitOptions
 from scenes import RenderSettings, resolve_reference
-from scenes.usage import compute_usage
+from scenes.mitsuba.usage import compute_usage
 from scenes.sources import load_reflectance
 from studies.scene_aware import scene_study
 from studies.scene_fit import USAGE_FLOOR, fit_for_scene, scene_data, scene_weights

@@ -13,7 +13,7 @@ units). For PNG/JPEG the default level is 1.0 (the largest code value); for line
 it is found as a clipped plateau: the image's maximum, when at least `PLATEAU_PIXELS` pixels
 hold exactly that value (a rendered or unclipped image has no such plateau). Images are
 refused, one `DataFormatError` line each, when they hold NaN/inf or negative values, are all
-zero, or (once traced, `scenes.photo_pixels`) when more than `MAX_SATURATED_FRACTION` of the
+zero, or (once traced, `scenes.photo.pixels`) when more than `MAX_SATURATED_FRACTION` of the
 object's pixels are saturated.
 """
 
@@ -138,7 +138,7 @@ def read_photograph(
             raise DataFormatError(f"{path}: no such image file")
         suffix = path.suffix.lower()
         if suffix in LINEAR_SUFFIXES:
-            from .images import read_exr
+            from ..images import read_exr
 
             pixels, encoding = np.asarray(read_exr(path), dtype=np.float64), "linear"
         elif suffix in SRGB_SUFFIXES:

@@ -1,4 +1,4 @@
-"""Dr.Jit twins of the GGX-based models (see `scenes.plugins` for the conventions).
+"""Dr.Jit twins of the GGX-based models (see `scenes.mitsuba.plugins` for the conventions).
 
 f_r mirrors `brdf.microfacet` term by term (unnormalised half vector, D from tan^2 theta_h,
 V = G2 / (4 cos_i cos_o) without dividing by a cosine). Lobe sampling draws the GGX half

@@ -1,6 +1,6 @@
 """Fit a model's parameters to photographs by differentiable rendering (Mitsuba ``prb``).
 
-`fit_by_rendering` puts the model's Dr.Jit plugin (`scenes.plugins`) on the object of every
+`fit_by_rendering` puts the model's Dr.Jit plugin (`scenes.mitsuba.plugins`) on the object of every
 view's scene, with Mitsuba's ``prb`` integrator (``max_depth`` bounces: interreflection, area
 and environment lights are rendered as they are), takes the plugin's parameters from
 ``mi.traverse(scene)`` and minimises the squared error of the renders against the images
@@ -19,7 +19,7 @@ before by less than `tolerance` (relative) or by less than twice the standard er
 difference (the loss has settled at the renders' Monte-Carlo noise); "max_steps" when the loss
 was still falling; "failed" as soon as a loss or a parameter is not finite.
 
-The scenes are loaded by `scenes.photo_scenes.load_with_bsdf`.
+The scenes are loaded by `scenes.photo.views.load_with_bsdf`.
 """
 
 from __future__ import annotations
@@ -36,9 +36,9 @@ from brdf.checks import check_integer, check_seed
 from brdf.errors import InvalidParameterError
 from brdf.registry import get_model
 
-from ._mitsuba import load_mitsuba
-from .photo_scenes import load_with_bsdf
-from .plugins import model_bsdf_dict
+from ..mitsuba.loader import load_mitsuba
+from ..mitsuba.plugins import model_bsdf_dict
+from .views import load_with_bsdf
 
 DEFAULT_STEPS = 120
 DEFAULT_SPP = 16

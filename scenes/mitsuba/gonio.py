@@ -31,8 +31,8 @@ from brdf.merl import (
 )
 from brdf.samples import HEMISPHERE_PAIR_MEASURE, MAX_REFLECTANCE, Samples
 
-from ._mitsuba import load_mitsuba
-from .specs import bsdf_spec, check_bsdf_dict
+from ..specs import bsdf_spec, check_bsdf_dict
+from .loader import load_mitsuba
 
 STRATEGIES = ("uniform", "stratified")
 MEASURE_CHUNK = 1 << 16  # cells measured, given noise and rounded at once (~12 MB of temporaries)

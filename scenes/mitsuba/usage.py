@@ -47,9 +47,9 @@ from brdf.merl import MERL_SHAPE, N_CELLS, cell_weights, merl_indices
 from brdf.outputs import atomic_output
 from brdf.samples import metadata_json
 
-from ._mitsuba import load_mitsuba
-from .settings import check_resolution
-from .specs import unknown_scene
+from ..settings import check_resolution
+from .camera import CameraHits, as_mask, as_rows, camera_hits, load_scene, target_shape
+from .loader import load_mitsuba
 
 DEFAULT_RESOLUTION = (128, 128)
 DEFAULT_RAYS_PER_PIXEL = 4
@@ -150,41 +150,11 @@ class SceneUsage:
         return float(np.count_nonzero(self.usage)) / N_CELLS
 
 
-def _load_scene(mi, scene: str | os.PathLike, resolution: tuple[int, int]):
-    """(mitsuba scene, label): a built-in scene name (SCENES) or a Mitsuba XML file."""
-    from .scene_defs import SCENES
-
-    text = os.fspath(scene)
-    if text in SCENES:
-        built = SCENES[text].build({"type": "diffuse"}, tuple(resolution), 1)
-        return mi.load_dict(built), text
-    path = Path(text)
-    if path.suffix.lower() == ".xml":
-        if not path.is_file():
-            raise DataFormatError(f"{path}: no such scene file")
-        try:
-            return mi.load_file(str(path)), str(path)
-        except Exception as exc:  # Mitsuba raises RuntimeError with its parser message
-            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise DataFormatError(f"{path}: Mitsuba cannot load the scene ({first})") from None
-    raise unknown_scene(text)
-
-
 def _check(resolution, rays_per_pixel, light_samples, seed) -> None:
     check_resolution(resolution)
     check_seed(seed)
     check_integer("rays_per_pixel", rays_per_pixel, 1, 256)
     check_integer("light_samples", light_samples, 1, 1024)
-
-
-def _columns(value, n: int) -> np.ndarray:
-    """(n, 3) float64 of a Dr.Jit 3-vector (literal widths broadcast)."""
-    a = np.array(value, dtype=np.float64).reshape(3, -1)
-    return np.ascontiguousarray(np.broadcast_to(a, (3, n)).T)
-
-
-def _mask(value, n: int) -> np.ndarray:
-    return np.broadcast_to(np.array(value, dtype=bool).reshape(-1), (n,))
 
 
 def compute_usage(
@@ -206,10 +176,10 @@ def compute_usage(
     """
     _check(resolution, rays_per_pixel, light_samples, seed)
     mi = load_mitsuba()
-    loaded, label = _load_scene(mi, scene, resolution)
-    target = _target_shape(loaded, label, object_id)
+    loaded, label = load_scene(mi, scene, resolution)
+    target = target_shape(loaded, label, object_id)
     rng = np.random.default_rng(seed)
-    hits = _camera_hits(mi, loaded, target, rays_per_pixel, rng)
+    hits = camera_hits(mi, loaded, target, rays_per_pixel, rng)
     wi, wo, weight, error, light_rgb = _light_pairs(mi, loaded, hits, light_samples, rng)
     positive = weight > 0
     wi, wo, weight, error = wi[positive], wo[positive], weight[positive], error[positive]
@@ -237,57 +207,7 @@ def compute_usage(
     return SceneUsage(grid, light_rgb, metadata, error_weights=error_grid)
 
 
-def _target_shape(loaded, label: str, object_id: str | None):
-    """The shape named `object_id`, or None when the scene has exactly one shape."""
-    shapes = list(loaded.shapes())
-    ids = ", ".join(s.id() for s in shapes)
-    if object_id is not None:
-        matches = [s for s in shapes if s.id() == object_id]
-        if not matches:
-            raise InvalidParameterError(f"{label}: no shape with id {object_id!r} (ids: {ids})")
-        return matches[0]
-    if len(shapes) != 1:
-        raise InvalidParameterError(
-            f"{label}: {len(shapes)} shapes; name the object to fit with object_id (ids: {ids})"
-        )
-    return None
-
-
-@dataclass(frozen=True, eq=False)
-class _CameraHits:
-    """Where the camera's rays meet the object: the surface interactions, the view direction
-    in the local frame (n, 3), which rays hit it (n,), and each ray's share of its pixel."""
-
-    si: object
-    wo: np.ndarray
-    active: object
-    hit: np.ndarray
-    coverage: np.ndarray
-    film: tuple[int, int]
-
-
-def _camera_hits(mi, loaded, target, rays_per_pixel: int, rng) -> _CameraHits:
-    import drjit as dr
-
-    sensor = loaded.sensors()[0]
-    width, height = (int(v) for v in sensor.film().crop_size())
-    n_rays = width * height * rays_per_pixel
-    pixel = np.repeat(np.arange(width * height), rays_per_pixel)
-    px = (pixel % width + rng.random(n_rays)) / width
-    py = (pixel // width + rng.random(n_rays)) / height
-    ray, ray_weight = sensor.sample_ray(
-        0.0, 0.5, mi.Point2f(px.astype(np.float32), py.astype(np.float32)), mi.Point2f(0.5, 0.5)
-    )
-    si = loaded.ray_intersect(ray)
-    active = si.is_valid()
-    if target is not None:
-        active &= dr.eq(si.shape, mi.ShapePtr(target)) if hasattr(dr, "eq") else si.shape == target
-    coverage = _columns(ray_weight, n_rays).mean(axis=1) / rays_per_pixel
-    wo = _columns(si.to_local(-ray.d), n_rays)
-    return _CameraHits(si, wo, active, _mask(active, n_rays), coverage, (width, height))
-
-
-def _light_pairs(mi, loaded, hits: _CameraHits, light_samples: int, rng):
+def _light_pairs(mi, loaded, hits: CameraHits, light_samples: int, rng):
     """(wi, wo, contribution weight, error weight, light RGB total) over every emitter's
     visible samples at the camera hits."""
     n_rays = len(hits.wo)
@@ -301,9 +221,9 @@ def _light_pairs(mi, loaded, hits: _CameraHits, light_samples: int, rng):
             ds, spec = emitter.sample_direction(hits.si, mi.Point2f(u[0], u[1]), hits.active)
             shadow = hits.si.spawn_ray_to(ds.p)
             visible = hits.active & ~loaded.ray_test(shadow, hits.active) & (ds.pdf > 0)
-            wi_np = _columns(hits.si.to_local(ds.d), n_rays)
-            spec_np = _columns(spec, n_rays)
-            keep = _mask(visible, n_rays) & hits.hit & (wi_np[:, 2] > 0) & (hits.wo[:, 2] > 0)
+            wi_np = as_rows(hits.si.to_local(ds.d), n_rays)
+            spec_np = as_rows(spec, n_rays)
+            keep = as_mask(visible, n_rays) & hits.hit & (wi_np[:, 2] > 0) & (hits.wo[:, 2] > 0)
             keep &= np.all(np.isfinite(spec_np), axis=1)
             rgb = spec_np[keep] * (wi_np[keep, 2] * hits.coverage[keep] / count)[:, None]
             light_rgb += rgb.sum(axis=0)

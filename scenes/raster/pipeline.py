@@ -21,43 +21,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from brdf.checks import check_integer
-from brdf.errors import InvalidParameterError
-
+from ..scene_defs import LOWPOLY_SEGMENTS, SceneSpec, get_scene, uv_sphere
 from .gl import gl_context
-from .raster_lighting import D3D9_SHADE, d3d9_uniforms, physical_uniforms, set_uniforms
-from .scene_defs import LOWPOLY_SEGMENTS, SceneSpec, get_scene, uv_sphere
-from .settings import check_resolution
+from .lighting import D3D9_SHADE, d3d9_uniforms, physical_uniforms, set_uniforms
+from .options import RasterOptions
 
-LIGHTINGS = ("physical", "d3d9")
 SPHERE_SEGMENTS = (256, 512)
 """Latitude bands, longitude segments of the sphere standing in for Mitsuba's analytic one."""
 NEAR, FAR = 0.1, 100.0
-
-
-@dataclass(frozen=True)
-class RasterOptions:
-    """How to rasterise: (width, height), shading, lighting, samples per pixel side, and for
-    d3d9 lighting whether colours are clamped to [0, 1] as the fixed-function pipeline does."""
-
-    resolution: tuple[int, int] = (256, 256)
-    shading: str = "pixel"
-    lighting: str = "physical"
-    supersample: int = 1
-    clamp: bool = True
-
-    def __post_init__(self):
-        from export.glsl import check_shading
-
-        check_shading(self.shading)
-        if self.lighting not in LIGHTINGS:
-            raise InvalidParameterError(
-                f"lighting must be one of {', '.join(LIGHTINGS)}, got {self.lighting!r}"
-            )
-        object.__setattr__(self, "resolution", check_resolution(self.resolution))
-        object.__setattr__(
-            self, "supersample", check_integer("supersample", self.supersample, 1, 8)
-        )
 
 
 # --- Camera -----------------------------------------------------------------------------------
@@ -202,7 +173,7 @@ def rasterize(
     scene_name: str,
     model: str,
     params: Mapping,
-    options: RasterOptions = RasterOptions(),
+    options: RasterOptions = RasterOptions(),  # noqa: B008 (a frozen dataclass)
     *,
     d3d9=None,
 ) -> RasterImage:

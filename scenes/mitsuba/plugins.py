@@ -8,7 +8,7 @@ Conventions. Mitsuba's ``si.wi`` points to the camera (the previous path vertex)
 ``wo`` argument to the light, so ``eval`` computes the model's f_r(wi = Mitsuba's ``wo``,
 wo = ``si.wi``) * cos(theta of Mitsuba's ``wo``), 0 when either direction is at or below the
 horizon (one-sided, front side only). That is the physical assignment, the one the virtual
-gonioreflectometer (`scenes.gonio`) inverts; it matters for `gltf-clearcoat`, whose coat
+gonioreflectometer (`scenes.mitsuba.gonio`) inverts; it matters for `gltf-clearcoat`, whose coat
 Fresnel reads the view direction only (the other models are reciprocal). Sampling draws
 Mitsuba's ``wo`` given ``si.wi``; lobes reflect ``si.wi`` about a sampled half vector.
 
@@ -17,7 +17,7 @@ otherwise the cosine hemisphere. ``a_d = mean(kd)``; ``a_s = mean(ks)`` for Phon
 Blinn-Phong and ``mean(ks) * (f0 + (1 - f0) / 21)`` for Torrance-Sparrow (the cosine-weighted
 hemispherical mean of Schlick's F). Lobes: Phong, cos^n about the mirror direction,
 pdf (n+1)/(2 pi) cos^n; Blinn-Phong, half vector with pdf_h (n+1)/(2 pi) (n.h)^n; Beckmann,
-half vector with pdf_h D(h) (n.h) (GGX the same, `scenes.microfacet_twins`); a half-vector
+half vector with pdf_h D(h) (n.h) (GGX the same, `scenes.mitsuba.microfacet_twins`); a half-vector
 pdf maps to wo by 1 / (4 wo.h). ``pdf`` is
 the same mixture density, so ``sample`` and ``pdf`` agree exactly.
 
@@ -43,7 +43,7 @@ from brdf.registry import MODELS, get_model
 
 from . import classic_twins as twins
 from . import microfacet_twins as ggx_twins
-from ._mitsuba import load_mitsuba
+from .loader import load_mitsuba
 
 TABLE_PLUGIN = "merl_table"
 

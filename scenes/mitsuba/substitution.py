@@ -16,7 +16,7 @@ environment the two BSDFs sample differently and Monte Carlo noise adds to the e
 spp there).
 
     from fitting import read_params
-    from scenes.substitution import measure_substitution
+    from scenes.mitsuba.substitution import measure_substitution
 
     (record,) = [r for r in read_params("out/params.json") if r["model"] == "ggx"]
     sub = measure_substitution(record, ("three-lights", "grazing"))
@@ -38,11 +38,11 @@ from brdf.registry import get_model
 from export.mitsuba_builtin import BuiltinCandidate, builtin_candidates
 from export.mitsuba_xml import MeasuredSubstitution
 
-from .images import image_errors
+from ..images import image_errors
+from ..scene_defs import DEFAULT_SCENE, parse_scene_list
+from ..settings import RenderSettings
 from .plugins import model_bsdf_dict
-from .render import render
-from .scene_defs import DEFAULT_SCENE, parse_scene_list
-from .settings import RenderSettings
+from .rendering import render
 
 DEFAULT_SUBSTITUTION_SETTINGS = RenderSettings(16, (64, 64), 0)
 

@@ -21,8 +21,8 @@ import numpy as np
 
 from brdf.errors import DataFormatError, InvalidParameterError
 
-from ._mitsuba import load_mitsuba
-from .plugins import register_plugins
+from ..mitsuba.loader import load_mitsuba
+from ..mitsuba.plugins import register_plugins
 
 
 def integrator_dict(max_depth: int) -> dict:
@@ -40,7 +40,7 @@ def load_with_bsdf(
     """A loaded Mitsuba scene: `scene` (built-in name or .xml file) with `bsdf` on its object
     and the prb integrator. A built-in scene gets the film `film`; an .xml file keeps its own
     film (`DataFormatError` when it differs from `film`)."""
-    from .scene_defs import SCENES
+    from ..scene_defs import SCENES
 
     mi = load_mitsuba()
     register_plugins()

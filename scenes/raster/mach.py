@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .raster import RasterOptions, rasterize, view_projection
-from .scene_defs import LOWPOLY_SEGMENTS, get_scene
+from ..scene_defs import LOWPOLY_SEGMENTS, get_scene
+from .pipeline import RasterOptions, rasterize, view_projection
 
 MACH_SCENE = "lowpoly-smooth"
 SHADING_ORDER = ("flat", "gouraud", "pixel")
@@ -141,7 +141,7 @@ def mach_figure(images: Mapping[str, np.ndarray], profiles: Mapping[str, MachPro
     """flat | Gouraud | pixel images (profile row marked) above the profiles and their slopes."""
     from matplotlib.figure import Figure
 
-    from . import tone_map
+    from ..images import tone_map
 
     fig = Figure(figsize=(10.0, 7.0), layout="constrained")
     grid = fig.add_gridspec(2, 3, height_ratios=(1.0, 0.9))

@@ -1,8 +1,8 @@
 """Which pixels of a photograph can be fitted, and the reflectance samples they give.
 
 `trace_view` casts, per pixel of the scene's film, the ray through the pixel centre and four
-rays just inside its corners (Mitsuba, ``llvm_ad_rgb``, through `scenes.usage`'s camera
-helper), and at each of the five hits samples every emitter with a shadow ray
+rays just inside its corners (Mitsuba, ``llvm_ad_rgb``, through `scenes.mitsuba.camera`'s
+camera hits), and at each of the five hits samples every emitter with a shadow ray
 (``emitter.sample_direction``: for a delta light ``spec`` is the irradiance E_l on a surface
 facing the light, including the inverse-square fall-off and the spot profile); wi and E_l
 are taken at the centre hit. A pixel whose
@@ -40,9 +40,9 @@ import numpy as np
 from brdf.errors import DataFormatError, InvalidParameterError
 from brdf.samples import HEMISPHERE_PAIR_MEASURE, Samples
 
-from ._mitsuba import load_mitsuba
+from ..mitsuba.camera import as_mask, as_rows, camera_hits, load_scene, target_shape
+from ..mitsuba.loader import load_mitsuba
 from .photographs import MAX_SATURATED_FRACTION, Photograph
-from .usage import _camera_hits, _load_scene, _target_shape
 
 REASONS = ("used", "background", "silhouette", "shadow", "saturated", "several lights")
 """Mask codes 0..5, in this order."""
@@ -58,7 +58,7 @@ _OFFSETS = np.array(
 
 
 class _PixelPattern:
-    """Stands in for `numpy.random.Generator` in `scenes.usage._camera_hits`: its two calls
+    """Stands in for `numpy.random.Generator` in `scenes.mitsuba.camera.camera_hits`: its two calls
     ``random(n)`` (x, then y) return the fixed offsets of `_OFFSETS` for every pixel."""
 
     def __init__(self) -> None:
@@ -105,7 +105,7 @@ def load_view_scene(scene: str | os.PathLike, film: tuple[int, int]):
     """(Mitsuba scene, label) of a built-in scene at `film` (width, height), or of a Mitsuba
     .xml file, whose own film must be `film` (`DataFormatError` otherwise)."""
     mi = load_mitsuba()
-    loaded, label = _load_scene(mi, scene, film)
+    loaded, label = load_scene(mi, scene, film)
     size = tuple(int(v) for v in loaded.sensors()[0].film().crop_size())
     if size != tuple(film):
         raise DataFormatError(
@@ -122,9 +122,9 @@ def trace_view(
     (width, height) pixels; `object_id` names the object when the scene has several shapes."""
     mi = load_mitsuba()
     loaded, label = load_view_scene(scene, film)
-    target = _target_shape(loaded, label, object_id)
+    target = target_shape(loaded, label, object_id)
     rays = len(_OFFSETS)
-    hits = _camera_hits(mi, loaded, target, rays, _PixelPattern())
+    hits = camera_hits(mi, loaded, target, rays, _PixelPattern())
     n_pixels = film[0] * film[1]
     hit = hits.hit.reshape(n_pixels, rays)
     wo = hits.wo.reshape(n_pixels, rays, 3)[:, 0]
@@ -160,16 +160,11 @@ def _delta_light(mi, loaded, hits, emitter):
     ds, spec = emitter.sample_direction(hits.si, u, hits.active)
     shadow = hits.si.spawn_ray_to(ds.p)
     visible = hits.active & ~loaded.ray_test(shadow, hits.active) & (ds.pdf > 0)
-    wi = _columns(hits.si.to_local(ds.d), n)
-    spec = _columns(spec, n)
+    wi = as_rows(hits.si.to_local(ds.d), n)
+    spec = as_rows(spec, n)
     good = np.all(np.isfinite(spec), axis=1) & (np.max(spec, axis=1) > 0) & (wi[:, 2] > 0)
-    seen = np.broadcast_to(np.array(visible, dtype=bool).reshape(-1), (n,)) & good
+    seen = as_mask(visible, n) & good
     return wi, np.where(good[:, None], spec, 0.0), seen
-
-
-def _columns(value, n: int) -> np.ndarray:
-    a = np.array(value, dtype=np.float64).reshape(3, -1)
-    return np.ascontiguousarray(np.broadcast_to(a, (3, n)).T)
 
 
 CLASSIFY_MODES = ("samples", "calibration", "render")

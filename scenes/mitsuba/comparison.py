@@ -15,11 +15,11 @@ from brdf.errors import DataFormatError, InvalidParameterError, OutputError
 from brdf.outputs import json_number, prepare_output_dir, safe_file_name, write_text_atomic
 from brdf.registry import get_model
 
-from .images import REFERENCE_LABEL, image_errors, write_exr, write_png, write_side_by_side
+from ..images import REFERENCE_LABEL, image_errors, write_exr, write_png, write_side_by_side
+from ..scene_defs import DEFAULT_SCENE, parse_scene_list
+from ..settings import RenderSettings
 from .plugins import model_bsdf_dict
-from .render import Reference, render, resolve_reference
-from .scene_defs import DEFAULT_SCENE, parse_scene_list
-from .settings import RenderSettings
+from .rendering import Reference, render, resolve_reference
 
 DEFAULT_COMPARE_SETTINGS = RenderSettings(16, (128, 128), 0)
 

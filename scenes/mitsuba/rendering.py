@@ -1,7 +1,7 @@
 """Mitsuba renders of a scene with a BSDF on its object, and the references fits are compared to.
 
 `render` is deterministic for a seed; see `scenes.images` for image files and errors and
-`scenes.compare` for the side-by-side comparison of a reference and its fits.
+`scenes.mitsuba.comparison` for the side-by-side comparison of a reference and its fits.
 """
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ._mitsuba import load_mitsuba
+from ..scene_defs import get_scene
+from ..settings import RenderSettings
+from ..specs import reference_path
+from .loader import load_mitsuba
 from .plugins import register_plugins, table_bsdf_dict
-from .scene_defs import get_scene
-from .settings import RenderSettings
-from .specs import reference_path
 
 
 def render(
@@ -69,10 +69,10 @@ def resolve_reference(spec: str | os.PathLike | Reference) -> Reference:
         return spec
     text = os.fspath(spec)
     if reference_path(text) is not None:
-        from .sources import load_table
+        from ..sources import load_table
 
         return table_reference(load_table(text), source=text)
-    from .catalog import get_material
+    from ..catalog import get_material
 
     material = get_material(text)
     bsdf = material.to_dict() if hasattr(material, "to_dict") else dict(material.bsdf)

@@ -22,7 +22,7 @@ import numpy as np
 
 from brdf.outputs import prepare_output_dir, safe_file_name, write_figure_png
 
-from .raster import RasterOptions, rasterize
+from .pipeline import RasterOptions, rasterize
 
 
 @dataclass(frozen=True)
@@ -38,8 +38,8 @@ def comparison_figure(raster: np.ndarray, mitsuba: np.ndarray, errors: Mapping, 
     at its own pixels (`scenes.image_grid`)."""
     from matplotlib.colors import Normalize
 
-    from . import error_map, tone_map
-    from .image_grid import ColourBar, Panel, heat_pixels, image_grid_figure
+    from ..image_grid import ColourBar, Panel, heat_pixels, image_grid_figure
+    from ..images import error_map, tone_map
 
     heat = error_map(mitsuba, raster)
     norm = Normalize(0.0, max(float(np.max(heat)), 1e-6))
@@ -66,7 +66,10 @@ def raster_records(
     force: bool = True,
 ) -> RasterRun:
     """Rasterise each params record in `scene_name`; with `compare`, render it with Mitsuba too."""
-    from . import get_scene, model_bsdf_dict, write_errors, write_exr, write_png
+    from ..images import write_exr, write_png
+    from ..mitsuba.comparison import write_errors
+    from ..mitsuba.plugins import model_bsdf_dict
+    from ..scene_defs import get_scene
     from .gl import renderer_name
 
     get_scene(scene_name)
@@ -112,7 +115,9 @@ def raster_records(
 
 
 def _compare(scene_name, record, image, options, spp, seed, folder, tag, force, paths) -> dict:
-    from . import image_errors, model_bsdf_dict, render, write_exr, write_png
+    from ..images import image_errors, write_exr, write_png
+    from ..mitsuba.plugins import model_bsdf_dict
+    from ..mitsuba.rendering import render
 
     model = record["model"]
     start = time.perf_counter()
