@@ -7,6 +7,8 @@ import json
 import os
 import sys
 
+from fitting import PRECISIONS, SOLVERS
+
 from . import options
 
 DEFAULT_BENCH_MODELS = ("blinn-phong", "torrance-sparrow", "phong")
@@ -41,8 +43,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help=f"multiplicative noise of the synthesised table (default {DEFAULT_NOISE})")  # fmt: skip
     options.add_seed(parser)
     parser.add_argument("--solver", default="auto",
-                        help=f"one of {', '.join(options.SOLVER_NAMES)}")  # fmt: skip
-    parser.add_argument("--precision", default="float64", help="float64 or float32")
+                        help=f"one of {', '.join(SOLVERS)}")  # fmt: skip
+    parser.add_argument("--precision", default="float64", help=" or ".join(PRECISIONS))
     parser.add_argument("--no-baseline", action="store_true", help="skip scipy (ours only)")
     parser.add_argument("--no-catalog", action="store_true",
                         help="skip the catalog run (fit --catalog with phong, blinn-phong, "

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from . import options
+from export import FORMATS
 
-FORMAT_NAMES = ("glsl", "hlsl", "brdf-explorer", "d3d9", "mitsuba", "gltf")
+from . import options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -23,7 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "gltf (.gltf: a glTF 2.0 asset with the material on a UV sphere; gltf records only).",
     )
     parser.add_argument("params", metavar="PARAMS_JSON", help="params.json of a fit")
-    parser.add_argument("--format", required=True, choices=FORMAT_NAMES)
+    parser.add_argument("--format", required=True, choices=tuple(FORMATS))
     parser.add_argument("--out-dir", required=True)
     parser.add_argument("--material", default=None, help="only this material's records")
     parser.add_argument("--model", default=None, help="only this model's records")

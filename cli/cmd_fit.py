@@ -9,8 +9,6 @@ from brdf.errors import InvalidParameterError
 
 from . import options
 
-MODEL_NAMES = "lambert,phong,blinn-phong,torrance-sparrow"
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -22,9 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("data", nargs="*", metavar="DATA",
                         help="MERL .binary file, samples .npz file or catalog material name")  # fmt: skip
     parser.add_argument("--catalog", action="store_true", help="fit every catalog material")
-    parser.add_argument("--models", default=None,
-                        help=f"comma-separated models (default: {MODEL_NAMES}; also ggx, gltf, "
-                        "ggx-two-lobe: see `brdf-fit models`)")  # fmt: skip
+    parser.add_argument("--models", default=None, help=options.models_help())
     parser.add_argument("--out-dir", required=True, help="folder for the three tables")
     options.add_data_options(parser)
     options.add_seed(parser)

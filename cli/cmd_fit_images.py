@@ -8,7 +8,6 @@ from brdf.errors import InvalidParameterError
 
 from . import options
 
-MODEL_NAMES = "lambert,phong,blinn-phong,torrance-sparrow"
 DESCRIPTION = """\
 Fit each model to photographs of one object in known scenes; write DIR/params.json, .csv
 and .md (recording the images, scenes, method and exposure) and DIR/mask.png (per pixel:
@@ -46,9 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="scene of images without @SCENE: built-in name or Mitsuba .xml")  # fmt: skip
     parser.add_argument("--object", default=None, dest="object_id",
                         help="id of the object to fit when the scene has several shapes")  # fmt: skip
-    parser.add_argument("--models", default=None,
-                        help=f"comma-separated models (default: {MODEL_NAMES}; also ggx, gltf, "
-                        "ggx-two-lobe: see `brdf-fit models`)")  # fmt: skip
+    parser.add_argument("--models", default=None, help=options.models_help())
     parser.add_argument("--out-dir", required=True, help="folder for the tables and mask.png")
     parser.add_argument("--material", default="photographed",
                         help="material name in the tables (default photographed); name it "

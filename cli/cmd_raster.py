@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 
-from . import options
+from export import SHADINGS
+from scenes.raster import LIGHTINGS
 
-SHADING_NAMES = ("pixel", "gouraud", "flat")
-LIGHTING_NAMES = ("physical", "d3d9")
+from . import options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -23,8 +23,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--fit", required=True, metavar="PARAMS_JSON", help="params.json of a fit")
     parser.add_argument("--scene", default="three-lights", help="scene (default three-lights)")
-    parser.add_argument("--shading", choices=SHADING_NAMES, default="pixel")
-    parser.add_argument("--lighting", choices=LIGHTING_NAMES, default="physical")
+    parser.add_argument("--shading", choices=SHADINGS, default="pixel")
+    parser.add_argument("--lighting", choices=LIGHTINGS, default="physical")
     parser.add_argument("--material", default=None, help="only this material's records")
     parser.add_argument("--model", default=None, help="only this model's records")
     options.add_render_options(parser, spp_default=256, size="256x256")

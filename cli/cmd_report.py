@@ -25,12 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--materials", default=None, help="comma list of catalog names or MERL .binary files"
     )
     chosen.add_argument("--catalog", action="store_true", help="every catalog material")
-    parser.add_argument(
-        "--models",
-        default=None,
-        help="comma list (default: lambert,phong,blinn-phong,torrance-sparrow; "
-        "ggx, gltf, ggx-two-lobe by name)",
-    )
+    parser.add_argument("--models", default=None, help=options.models_help())
     parser.add_argument(
         "--scene",
         action="append",

@@ -6,6 +6,8 @@ import argparse
 import sys
 from dataclasses import replace
 
+from fitting import METRICS
+
 from . import options
 
 DEFAULT_MATERIAL = "gold-metallic-paint"
@@ -33,9 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--material", default=DEFAULT_MATERIAL,
                         help=f"catalog material or MERL .binary (default {DEFAULT_MATERIAL})")  # fmt: skip
     parser.add_argument("--model", default=DEFAULT_MODEL, help=f"default {DEFAULT_MODEL}")
-    parser.add_argument(
-        "--metric", default="ngan", help=f"one of {', '.join(options.METRIC_NAMES)}"
-    )
+    parser.add_argument("--metric", default="ngan", help=f"one of {', '.join(METRICS)}")
     parser.add_argument("--scene", default=DEFAULT_SCENE, help=f"default {DEFAULT_SCENE}")
     parser.add_argument("--out-dir", required=True, help="folder for the outputs")
     parser.add_argument("--quick", action="store_true", help="a tiny sweep, for tests")

@@ -10,11 +10,10 @@ import argparse
 import functools
 import sys
 
+from brdf import DEFAULT_MODELS, MODELS
 from brdf.checks import BIN_POSITIONS, check_finite, check_integer, check_seed, check_stride
 from brdf.errors import BRDFError
-
-METRIC_NAMES = ("ngan", "log", "cbrt")
-SOLVER_NAMES = ("auto", "levenberg-marquardt", "gauss-newton", "dogleg", "bfgs")
+from fitting import METRICS, PRECISIONS, SOLVERS
 
 
 def argument_type(parse):
@@ -85,13 +84,13 @@ def _int(name: str, text: str) -> int:
 def add_fit_options(parser: argparse.ArgumentParser, *, grazing_default: str = "80") -> None:
     """The options of `fitting.FitOptions`; read them back with `fit_options`."""
     group = parser.add_argument_group("fit options")
-    group.add_argument("--metric", default="ngan", help=f"one of {', '.join(METRIC_NAMES)}")
+    group.add_argument("--metric", default="ngan", help=f"one of {', '.join(METRICS)}")
     group.add_argument("--solver", default="auto",
-                       help=f"one of {', '.join(SOLVER_NAMES)}")  # fmt: skip
+                       help=f"one of {', '.join(SOLVERS)}")  # fmt: skip
     group.add_argument("--restarts", type=count("--restarts", 0, 1000), default=2,
                        help="seeded restarts besides the data-driven start (default 2)")  # fmt: skip
     group.add_argument("--max-steps", type=count("--max-steps", 1, 10**6), default=256)
-    group.add_argument("--precision", default="float64", help="float64 or float32")
+    group.add_argument("--precision", default="float64", help=" or ".join(PRECISIONS))
     group.add_argument("--standard-errors", action="store_true",
                        help="add Gauss-Newton standard errors")  # fmt: skip
     group.add_argument("--grazing-cutoff", type=finite("--grazing-cutoff", 0.0, 90.0),
@@ -109,6 +108,15 @@ def fit_options(args: argparse.Namespace, *, grazing_default: float = 80.0):
         max_steps=args.max_steps, restarts=args.restarts, seed=args.seed,
         precision=args.precision, standard_errors=args.standard_errors,
     )  # fmt: skip
+
+
+def models_help() -> str:
+    """The help of a --models option: the registry's default models, then the others."""
+    others = ", ".join(name for name in MODELS if name not in DEFAULT_MODELS)
+    return (
+        f"comma-separated models (default: {','.join(DEFAULT_MODELS)}; also {others}: "
+        "see `brdf-fit models`)"
+    )
 
 
 def add_data_options(parser: argparse.ArgumentParser) -> None:

@@ -80,14 +80,12 @@ def test_bad_argument_is_refused_before_anything_heavy(argv):
     assert heavy == "-"
 
 
-def test_cli_default_model_lists_match_the_registry():
-    """The --help texts name the defaults without importing the registry's numerics."""
-    from brdf import DEFAULT_MODELS
-    from cli import cmd_bench, cmd_fit, cmd_fit_images
+def test_cli_bench_defaults_match_the_bench():
+    """`brdf-fit bench --help` names the bench's defaults without importing it (numpy)."""
+    from cli import cmd_bench
     from studies import bench, bench_pair
 
     assert cmd_bench.DEFAULT_PAIRS == bench_pair.DEFAULT_PAIRS
-    assert cmd_fit.MODEL_NAMES == cmd_fit_images.MODEL_NAMES == ",".join(DEFAULT_MODELS)
     assert cmd_bench.DEFAULT_BENCH_MODELS == bench.DEFAULT_BENCH_MODELS
     assert cmd_bench.QUICK_STRIDE == bench.QUICK_STRIDE
     assert cmd_bench.DEFAULT_NOISE == bench.DEFAULT_NOISE
