@@ -15,19 +15,23 @@ Params = Mapping[str, "jnp.ndarray"]
 
 @dataclass(frozen=True)
 class Parameter:
-    """One physical parameter of a model.
-
-    `colour` parameters are RGB triples, the others scalars shared by the channels.
-    The allowed range is [lower, upper], or (lower, upper] when `lower_open`.
-    """
+    """One physical parameter of a model: its name, whether it is RGB, its allowed range
+    [lower, upper] (or (lower, upper] when `lower_open`) and its units."""
 
     name: str
+    """The name in parameter mappings, tables and shader sources (``kd``, ``roughness``)."""
     colour: bool
+    """True for an RGB triple (shape (3,)); False for a scalar shared by the channels."""
     lower: float
+    """The smallest allowed value (excluded when `lower_open`)."""
     upper: float
+    """The largest allowed value (``math.inf``: unbounded)."""
     description: str
+    """What the parameter is, with its units (``"diffuse albedo, RGB, dimensionless"``)."""
     lower_open: bool = False
+    """True when `lower` itself is not allowed (an exponent or a roughness of 0)."""
     default: float = 0.5
+    """The value of `BRDFModel.default_params`: mid-range, for a plausible material."""
     fit_lower: float | None = None
     """Lower end the fitting transforms use instead of `lower` (a tiny positive value where
     the range's own end is a degenerate limit, as glTF's roughness 0, a perfect mirror)."""
@@ -49,16 +53,21 @@ class Parameter:
 class BRDFModel:
     """An analytic BRDF: a name, its exact formula, its parameters and a pure JAX `eval`.
 
-    ``eval(params, wi, wo)`` takes a mapping of parameter name -> array (RGB parameters of
-    shape (3,), scalars of shape ()) and direction batches of shape (..., 3); it returns f_r
-    (1/sr, no cosine) of shape (..., 3). It does not validate: call `validate` at the boundary.
+    Directions are in the local shading frame (z the normal), unit, pointing away from the
+    surface: `wi` towards the light, `wo` towards the viewer. f_r is in 1/sr, without the
+    cosine, linear RGB, 0 at or below the horizon.
     """
 
     name: str
+    """The registry name (``"blinn-phong"``): CLI choices, tables and plugin names."""
     formula: str
+    """The exact formula implemented, in one line (`brdf-fit models` prints it)."""
     parameters: tuple[Parameter, ...]
+    """The physical parameters, in the order tables and exports list them."""
     eval_fn: Callable[[Params, jnp.ndarray, jnp.ndarray], jnp.ndarray]
+    """The pure JAX function behind `eval`: ``eval_fn(params, wi, wo) -> f_r``."""
     energy_note: str = ""
+    """When the model conserves energy, in words (`brdf-fit models` prints it)."""
     specular_albedo_bound: float = 1.0
     """Largest directional albedo of the specular term per unit ks (0 for a diffuse-only model)."""
     plausible: Callable[[Mapping[str, object]], bool] | None = None
@@ -77,11 +86,39 @@ class BRDFModel:
         )
 
     def eval(self, params: Params, wi: jnp.ndarray, wo: jnp.ndarray) -> jnp.ndarray:
+        """f_r of the model, as a pure JAX function (traceable, differentiable, vmappable).
+
+        It does not validate: call `validate` at the boundary.
+
+        **Arguments:**
+
+        - `params`: parameter name -> JAX array, of shape (3,) for a colour parameter and ()
+          for a scalar.
+        - `wi`: unit directions towards the light, shape (..., 3).
+        - `wo`: unit directions towards the viewer, shape (..., 3).
+
+        **Returns:**
+
+        f_r in 1/sr (no cosine), shape (..., 3); 0 where either direction is at or below the
+        horizon.
+        """
         return self.eval_fn(params, wi, wo)
 
     def evaluate(self, params: Mapping[str, object], wi, wo) -> np.ndarray:
-        """f_r (..., 3) at `params` for directions `wi`, `wo` (..., 3), in float64, as numpy:
-        one compiled call (compiled once per model and shape, for every caller)."""
+        """f_r at `params`, in float64, as numpy: one compiled call (compiled once per model
+        and shape, for every caller).
+
+        **Arguments:**
+
+        - `params`: parameter name -> value (array-like, RGB (3,) or scalar), as `validate`
+          returns them.
+        - `wi`: unit directions towards the light, array-like of shape (..., 3).
+        - `wo`: unit directions towards the viewer, array-like of shape (..., 3).
+
+        **Returns:**
+
+        f_r in 1/sr (no cosine), a float64 numpy array of shape (..., 3).
+        """
         import jax
 
         with jax.enable_x64(True):
@@ -92,9 +129,18 @@ class BRDFModel:
             return np.asarray(value, dtype=np.float64)
 
     def validate(self, params: Mapping[str, object]) -> dict[str, np.ndarray]:
-        """Check names, shapes, finiteness and ranges; return float64 numpy arrays.
+        """Check a parameter mapping at the boundary: names, shapes, finiteness and ranges.
 
-        A scalar given for a colour parameter is broadcast to RGB.
+        **Arguments:**
+
+        - `params`: parameter name -> value for every parameter of the model (a scalar given
+          for a colour parameter is broadcast to RGB).
+
+        **Returns:**
+
+        Parameter name -> float64 numpy array, of shape (3,) or (). An unknown or missing name,
+        a wrong shape, a non-finite value or a value outside the range raises
+        `InvalidParameterError` naming the parameter and its range.
         """
         unknown = set(params) - set(self.parameter_names)
         if unknown:

@@ -72,7 +72,18 @@ def uniform_declarations(model_name: str) -> str:
 
 
 def write_brdf_explorer(record: Mapping, out_dir, stem: str) -> list:
-    """Write ``<stem>.brdf``."""
+    """Write ``<stem>.brdf``, the record's analytic BRDF Explorer file (`brdf_explorer_source`).
+
+    **Arguments:**
+
+    - `record`: the params.json record to write (its ``model`` and ``params``).
+    - `out_dir`: where to write; the folder exists.
+    - `stem`: the file's name without its suffix.
+
+    **Returns:**
+
+    ``[path]``, the file written.
+    """
     from pathlib import Path
 
     from brdf.outputs import write_text_atomic

@@ -246,7 +246,23 @@ def d3d9_document(record: Mapping, fit: FixedFunctionFit, scene: str) -> dict:
 
 
 def write_d3d9(record: Mapping, out_dir, stem: str, *, lights, camera, scene: str):
-    """Write ``<stem>.d3d9.json``; return (paths, the in-scene error of the fit)."""
+    """Write ``<stem>.d3d9.json``: the D3DMATERIAL9 fitted to the record in the scene, the
+    scene's D3DLIGHT9 and render states, and the in-scene error of the fixed-function fit.
+
+    **Arguments:**
+
+    - `record`: a params.json record (``model``, ``params``; ``material`` is recorded).
+    - `out_dir`: the existing folder.
+    - `stem`: the file's name before ``.d3d9.json``.
+    - `lights`: the scene's light records (read by attribute).
+    - `camera`: the scene's camera record.
+    - `scene`: the scene's name, recorded in the file.
+
+    **Returns:**
+
+    ``([path], info)``: info holds ``exact`` (whether fixed function reproduces the model)
+    and the in-scene error.
+    """
     import json
     from pathlib import Path
 

@@ -21,19 +21,27 @@ class ExportOptions:
     """What a format may need beyond the record: the scene's name, lights and camera (d3d9)."""
 
     scene: str = "three-lights"
+    """The scene's name, recorded in the d3d9 file."""
     lights: tuple = ()
+    """The scene's light records (`scenes.scene_defs` `PointLight`, `SpotLight`, ...), read by
+    attribute; the d3d9 export needs at least one."""
     camera: object = None
+    """The scene's `Camera` record (read by attribute); the d3d9 export needs it."""
 
 
 @dataclass(frozen=True)
 class ExportFormat:
-    """A format: its name, the suffixes it writes and its writer
-    ``write(record, out_dir, stem, options) -> (paths, info)``."""
+    """A format: its name, the suffixes it writes and its writer."""
 
     name: str
+    """The name `brdf-fit export --format` takes (``"glsl"``)."""
     suffixes: tuple[str, ...]
+    """The suffixes of the files one record gives (``<material>.<model><suffix>``)."""
     description: str
+    """One line for listings."""
     write: Callable = field(repr=False)
+    """``write(record, out_dir, stem, options) -> (paths, info)``: writes one record's files
+    into the existing folder `out_dir`, returns their paths and format-specific numbers."""
     models: tuple[str, ...] | None = None
     """The models whose records the format takes (None: every model)."""
 
@@ -43,9 +51,13 @@ class ExportResult:
     """One written (material, model) export: its files and format-specific numbers."""
 
     material: str
+    """The record's material name."""
     model: str
+    """The record's model name."""
     paths: tuple[Path, ...]
+    """The files written."""
     info: Mapping = field(default_factory=dict)
+    """What the format measured: d3d9's in-scene error, mitsuba's ``substitution``."""
 
 
 def _glsl(record, out_dir, stem, options):
@@ -132,6 +144,7 @@ FORMATS: Mapping[str, ExportFormat] = MappingProxyType(
 
 
 def get_format(name: str) -> ExportFormat:
+    """The `ExportFormat` called `name`; `UnknownNameError` naming the formats otherwise."""
     try:
         return FORMATS[name]
     except KeyError:
@@ -141,13 +154,27 @@ def get_format(name: str) -> ExportFormat:
 
 
 def safe_name(name: str) -> str:
+    """`name` as a file name part: every character but letters, digits, ``-`` and ``_``
+    becomes ``_``."""
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in str(name))
 
 
 def select_records(
     records: Sequence[Mapping], *, material: str | None = None, model: str | None = None
 ) -> list[Mapping]:
-    """Records of `material` and `model` (each None = all); `InvalidParameterError` when none."""
+    """The records of one material and one model.
+
+    **Arguments:**
+
+    - `records`: params.json records (mappings with ``material``, ``model``, ``params``).
+    - `material`: keep this material's records only (None: every material).
+    - `model`: keep this model's records only (None: every model); an unknown name raises
+      `UnknownNameError`.
+
+    **Returns:**
+
+    The matching records, in their order; `InvalidParameterError` when none matches.
+    """
     model_name = get_model(model).name if model else None
     chosen = [
         r
@@ -172,7 +199,25 @@ def export_records(
     options: ExportOptions = ExportOptions(),
     force: bool = True,
 ) -> list[ExportResult]:
-    """Write format `fmt` for every record; validated before the first file is written."""
+    """Write format `fmt` for every record, as ``<out_dir>/<material>.<model><suffix>``.
+
+    Every record is validated (its model, its parameters, whether the format takes its model,
+    no two with one file name) before the first file is written.
+
+    **Arguments:**
+
+    - `records`: params.json records (mappings with ``material``, ``model``, ``params``).
+    - `fmt`: a name of `FORMATS`.
+    - `out_dir`: the folder, created when missing.
+    - `options`: what the format needs beyond the records (the d3d9 export: the scene's
+      lights and camera).
+    - `force`: replace existing files; False raises `OutputError` before writing anything
+      when one exists.
+
+    **Returns:**
+
+    One `ExportResult` per record, in their order.
+    """
     export_format = get_format(fmt)
     stems = []
     for r in records:

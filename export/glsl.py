@@ -241,7 +241,19 @@ def program_sources(
 
 
 def write_glsl(record: Mapping, out_dir, stem: str) -> list:
-    """Write ``<stem>.brdf.glsl``, ``<stem>.vert``/``.frag`` and ``<stem>.gouraud.vert/.frag``."""
+    """Write one record's GLSL files: the ``<stem>.brdf.glsl`` include, and the 330-core
+    programs ``<stem>.vert``/``.frag`` (per pixel) and ``<stem>.gouraud.vert``/``.frag``.
+
+    **Arguments:**
+
+    - `record`: a params.json record (``model``, ``params``).
+    - `out_dir`: the existing folder to write into.
+    - `stem`: the files' common name, ``<material>.<model>``.
+
+    **Returns:**
+
+    The five paths written.
+    """
     from pathlib import Path
 
     from brdf.outputs import write_text_atomic

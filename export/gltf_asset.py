@@ -111,7 +111,20 @@ def gltf_document(name: str, model_name: str, params: Mapping[str, object]) -> d
 
 
 def write_gltf(record: Mapping, out_dir, stem: str) -> list:
-    """Write ``<stem>.gltf``."""
+    """Write ``<stem>.gltf``: a glTF 2.0 asset with the record's material on a UV sphere
+    (`gltf_document`).
+
+    **Arguments:**
+
+    - `record`: a gltf or gltf-clearcoat params.json record (``material``, ``model``,
+      ``params``); the material name names the glTF material.
+    - `out_dir`: the folder to write into, which exists.
+    - `stem`: the asset's file name without ``.gltf``.
+
+    **Returns:**
+
+    ``[path]`` of the asset.
+    """
     from brdf.outputs import write_text_atomic
 
     path = Path(out_dir) / f"{stem}.gltf"

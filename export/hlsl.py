@@ -164,7 +164,19 @@ def program_source(
 
 
 def write_hlsl(record: Mapping, out_dir, stem: str) -> list:
-    """Write ``<stem>.brdf.hlsl`` and ``<stem>.hlsl``."""
+    """Write one record's HLSL files: the ``<stem>.brdf.hlsl`` include and the Shader Model 5
+    program ``<stem>.hlsl`` (``VSMain``/``PSMain``).
+
+    **Arguments:**
+
+    - `record`: a params.json record; its ``model`` and ``params`` are used.
+    - `out_dir`: the folder (it exists).
+    - `stem`: ``<material>.<model>``, the name both files start with.
+
+    **Returns:**
+
+    The two paths written.
+    """
     from pathlib import Path
 
     from brdf.outputs import write_text_atomic

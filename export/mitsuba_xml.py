@@ -176,7 +176,21 @@ def mitsuba_file_text(
 def write_mitsuba(
     record: Mapping, out_dir, stem: str, *, measured: MeasuredSubstitution | None = None
 ) -> list:
-    """Write ``<stem>.xml`` atomically (`mitsuba_file_text`)."""
+    """Write ``<stem>.xml`` atomically (`mitsuba_file_text`): the exact ``brdf_<model>``
+    element, and the closest built-in BSDF in a comment.
+
+    **Arguments:**
+
+    - `record`: a params.json record, read for ``model`` and ``params``.
+    - `out_dir`: an existing folder.
+    - `stem`: the file's name before ``.xml``.
+    - `measured`: the substitution's in-scene error as `scenes.mitsuba.substitution`
+      measured it, put in the comment (None: the file says it was not measured).
+
+    **Returns:**
+
+    ``[path]`` of the file.
+    """
     from pathlib import Path
 
     from brdf.outputs import write_text_atomic

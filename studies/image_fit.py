@@ -55,18 +55,16 @@ IMAGE_GRAZING_CUTOFF_DEG = 90.0
 
 @dataclass(frozen=True)
 class ImageFitSettings:
-    """How images are read and fitted besides the fit options.
-
-    object_id: the object in scenes with several shapes. saturation: clip level override
-    (linear units; default per image type, `scenes.photo.photographs`). centre_correction: the
-    samples method's pixel-centre correction (`scenes.photo.pixels`). render: the render
-    method's settings.
-    """
+    """How images are read and fitted besides the fit options."""
 
     object_id: str | None = None
+    """The ``id`` of the object to fit in scenes with several shapes."""
     saturation: float | None = None
+    """The clip level, in linear units (None: per image type, `scenes.photo.photographs`)."""
     centre_correction: bool = True
+    """The samples method's pixel-centre correction (`scenes.photo.pixels`)."""
     render: RenderFitSettings = field(default_factory=RenderFitSettings)
+    """The render method's settings (steps, spp, learning rate, ...)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,14 +97,18 @@ class PhotoView:
 
 @dataclass(frozen=True, eq=False)
 class ImageFit:
-    """Results (one `FitResult` per model), the views with their pixel codes, the exposure
-    used and where it came from ("given", "default" or "white reference FILE")."""
+    """What `fit_images` gives: the fits, the views with their pixel codes and the exposure."""
 
     results: tuple[FitResult, ...]
+    """One `FitResult` per model, in the order asked for."""
     views: tuple[PhotoView, ...]
+    """The photographs in their scenes, with each pixel's code (`scenes.photo.pixels`)."""
     method: str
+    """``"samples"`` or ``"render"``."""
     exposure: float
+    """``pixel = exposure * radiance``, as used."""
     exposure_source: str
+    """Where the exposure came from: given, the default, or ``white reference FILE``."""
 
     def mask(self) -> np.ndarray:
         """(H, max W..., 3) uint8: the mask images of all views side by side (4 px gaps)."""
@@ -195,11 +197,32 @@ def fit_images(
     settings: ImageFitSettings | None = None,
     material: str = "photographed",
 ) -> ImageFit:
-    """Fit `models` to photographs: `images` are (image, scene) pairs, an image an array or a
-    file (EXR linear, PNG/JPEG sRGB), a scene a built-in name or a Mitsuba .xml file; they
-    are fitted jointly. `white_reference`: an image, or (image, scene), of a white diffuse
-    sphere (default scene: the first image's). Every image is read and checked before any
-    fit starts. `options` (samples method) default to a grazing cut-off of 90 degrees."""
+    """Fit models to photographs of one sample in known scenes, all images jointly.
+
+    Every image is read and checked before any fit starts.
+
+    **Arguments:**
+
+    - `images`: (image, scene) pairs; an image is an array (linear RGB) or a file (EXR
+      linear, PNG/JPEG sRGB), a scene a built-in name or a Mitsuba .xml file.
+    - `models`: registry names (or `BRDFModel`s) to fit, each on its own.
+    - `options`: the fit options of the samples method (None: the defaults with a grazing
+      cut-off of 90 degrees); the render method takes `settings.render` instead.
+    - `method`: ``"samples"`` (one light per pixel, `fitting.fit`) or ``"render"``
+      (differentiable rendering).
+    - `exposure`: ``pixel = exposure * radiance`` (None: 1, or the white reference's).
+    - `white_reference`: an image, or an (image, scene) pair, of a white diffuse sphere of
+      albedo `white_albedo` taken with the same set-up, to calibrate the exposure (its
+      default scene: the first image's); not together with `exposure`.
+    - `white_albedo`: the white reference's albedo.
+    - `settings`: how images are read and fitted (`ImageFitSettings`).
+    - `material`: the material name of the results (their tables and plugins).
+
+    **Returns:**
+
+    An `ImageFit`: one `FitResult` per model, the views with their pixel codes, and the
+    exposure with where it came from.
+    """
     if method not in METHODS:
         raise InvalidParameterError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     if not images:

@@ -92,12 +92,15 @@ def select_fits(
 
 @dataclass(frozen=True)
 class Comparison:
-    """Result of `compare`: one error record per (material, model, scene), the written paths
-    and the images, (scene, label) -> (H, W, 3) linear RGB (label "reference" or the fit's)."""
+    """What `compare` gives: the error records, the written paths and the images."""
 
     errors: tuple[Mapping, ...]
+    """One error record per (material, model, scene): psnr, rmse, relative_l2, peak, spp,
+    seed, resolution, render times, the fit's status and metric."""
     paths: tuple[Path, ...]
+    """The files written."""
     images: Mapping[tuple[str, str], np.ndarray] = field(default_factory=dict, repr=False)
+    """(scene, label) -> (H, W, 3) linear RGB; label ``"reference"`` or the fit's."""
 
 
 def _error_record(ref: Reference, fit: FitToRender, scene: str, errors, seconds, settings):
@@ -161,13 +164,32 @@ def compare(
     progress: bool = True,
     force: bool = True,
 ) -> Comparison:
-    """Render `reference` and its fitted models in `scenes`; write images, figures and errors.
+    """Render a reference and its fitted models in scenes; write images, figures and errors.
 
-    `records` are params.json records (`fitting.read_params`). Everything is validated and
-    rendered before the first file is written, so a failure leaves no output. Writes, under
-    `out_dir/<material>/`: ``<scene>.<label>.exr`` and ``.png`` for the reference and each
-    model, ``<scene>.compare.png`` (side by side), and `out_dir/errors.json` + ``errors.md``.
-    Reference and fits share the settings' seed and spp.
+    Everything is validated and rendered before the first file is written, so a failure
+    leaves no output. Writes, under ``out_dir/<material>/``: ``<scene>.<label>.exr`` and
+    ``.png`` for the reference and each model, ``<scene>.compare.png`` (side by side), and
+    ``out_dir/errors.json`` + ``errors.md``. Reference and fits share the settings' seed and
+    spp.
+
+    **Arguments:**
+
+    - `reference`: a catalog material name, a MERL .binary file or a `Reference`
+      (`resolve_reference`).
+    - `records`: params.json records (`fitting.read_params`); the reference's are rendered.
+    - `scenes`: scene names, or a comma list.
+    - `models`: render only these models' records, in this order (None: every model of the
+      reference's records).
+    - `settings`: spp, resolution and seed of every render.
+    - `out_dir`: the output folder.
+    - `exposure`: the PNGs' exposure (``value * 2**exposure`` before tone mapping).
+    - `progress`: show a progress bar on a terminal.
+    - `force`: replace existing files; False raises `OutputError` before rendering when one
+      exists.
+
+    **Returns:**
+
+    The `Comparison`: error records, written paths and images.
     """
     return render_comparison(
         reference, records, scenes, models=models, settings=settings, out_dir=out_dir,
@@ -188,7 +210,16 @@ def render_comparison(
     force: bool = True,
 ) -> RenderedComparison:
     """The renders and errors of `compare`, written by the result's `write` (so that a
-    caller can write them while it renders something else)."""
+    caller can write them while it renders something else).
+
+    **Arguments:**
+
+    The same as `compare`'s.
+
+    **Returns:**
+
+    A `RenderedComparison`; its `write()` writes the files and returns the `Comparison`.
+    """
     scene_names = parse_scene_list(scenes)
     ref = resolve_reference(reference)
     fits = select_fits(records, ref.names, models)

@@ -28,9 +28,20 @@ def render(
     resolution: tuple[int, int] = (128, 128),
     seed: int = 0,
 ) -> np.ndarray:
-    """Render scene `scene_name` with `bsdf_dict` on its object; (H, W, 3) float32 linear RGB.
+    """Render a built-in scene with a BSDF on its object (Mitsuba, deterministic for a seed).
 
-    `resolution` is (width, height). Deterministic for a seed.
+    **Arguments:**
+
+    - `scene_name`: a name of `SCENES`.
+    - `bsdf_dict`: a Mitsuba BSDF dict (a built-in, or a model's plugin from
+      `model_bsdf_dict`, registered here).
+    - `spp`: samples per pixel, 1 to 65536.
+    - `resolution`: (width, height), each 1 to 8192.
+    - `seed`: Mitsuba's sampler seed.
+
+    **Returns:**
+
+    The image, (H, W, 3) float32 linear RGB.
     """
     spec = get_scene(scene_name)
     settings = RenderSettings(spp, resolution, seed)
@@ -43,16 +54,17 @@ def render(
 
 @dataclass(frozen=True)
 class Reference:
-    """What a comparison renders as ground truth.
-
-    `material` names it in outputs; `aliases` are the names looked up in params records (the
-    first with matching records wins); `bsdf` is a Mitsuba BSDF dict.
-    """
+    """What a comparison renders as ground truth."""
 
     material: str
+    """The name in outputs (file names, error tables)."""
     bsdf: Mapping
+    """The Mitsuba BSDF dict rendered."""
     source: str = ""
+    """Where it came from (``catalog:gold``, or the MERL file's path)."""
     aliases: tuple[str, ...] = ()
+    """The names looked up in params records besides `material` (the first with matching
+    records wins)."""
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -60,10 +72,18 @@ class Reference:
 
 
 def resolve_reference(spec: str | os.PathLike | Reference) -> Reference:
-    """A catalog material name (its own Mitsuba BSDF) or a MERL .binary file (tabulated plugin).
+    """The `Reference` of a catalog material or a MERL file.
 
-    For a file, the material name is the sidecar metadata's ``material`` when present, else
-    the file stem; both are accepted when matching params records.
+    **Arguments:**
+
+    - `spec`: a catalog material name (rendered with its own Mitsuba BSDF), a MERL .binary
+      file (the tabulated ``merl_table`` plugin: the material name is the sidecar metadata's
+      ``material`` when present, else the file stem; both match params records), or a
+      `Reference`, returned as it is.
+
+    **Returns:**
+
+    The `Reference`.
     """
     if isinstance(spec, Reference):
         return spec
