@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from . import options
+from export import FORMATS
 
-FORMAT_NAMES = ("glsl", "hlsl", "brdf-explorer", "d3d9", "mitsuba", "gltf")
+from . import options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -23,7 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "gltf (.gltf: a glTF 2.0 asset with the material on a UV sphere; gltf records only).",
     )
     parser.add_argument("params", metavar="PARAMS_JSON", help="params.json of a fit")
-    parser.add_argument("--format", required=True, choices=FORMAT_NAMES)
+    parser.add_argument("--format", required=True, choices=tuple(FORMATS))
     parser.add_argument("--out-dir", required=True)
     parser.add_argument("--material", default=None, help="only this material's records")
     parser.add_argument("--model", default=None, help="only this model's records")
@@ -56,8 +56,8 @@ def run(args: argparse.Namespace) -> int:
     records = select_records(read_params(args.params), material=args.material, model=args.model)
     substitutions = []
     if measure:
+        from scenes.mitsuba.substitution import measure_substitution
         from scenes.settings import RenderSettings
-        from scenes.substitution import measure_substitution
 
         settings = RenderSettings(args.spp, args.resolution, args.seed)
         measured_records = []
@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
             )
         print(line)
     if substitutions:
-        from scenes.substitution import substitution_line
+        from scenes.mitsuba.substitution import substitution_line
 
         for sub in substitutions:
             if sub.chosen is None and sub.reason:

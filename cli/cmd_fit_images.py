@@ -8,7 +8,6 @@ from brdf.errors import InvalidParameterError
 
 from . import options
 
-MODEL_NAMES = "lambert,phong,blinn-phong,torrance-sparrow"
 DESCRIPTION = """\
 Fit each model to photographs of one object in known scenes; write DIR/params.json, .csv
 and .md (recording the images, scenes, method and exposure) and DIR/mask.png (per pixel:
@@ -46,9 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="scene of images without @SCENE: built-in name or Mitsuba .xml")  # fmt: skip
     parser.add_argument("--object", default=None, dest="object_id",
                         help="id of the object to fit when the scene has several shapes")  # fmt: skip
-    parser.add_argument("--models", default=None,
-                        help=f"comma-separated models (default: {MODEL_NAMES}; also ggx, gltf, "
-                        "ggx-two-lobe: see `brdf-fit models`)")  # fmt: skip
+    parser.add_argument("--models", default=None, help=options.models_help())
     parser.add_argument("--out-dir", required=True, help="folder for the tables and mask.png")
     parser.add_argument("--material", default="photographed",
                         help="material name in the tables (default photographed); name it "
@@ -102,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         check_scene(scene)
     from brdf.outputs import prepare_output_dir, write_image_png  # after the cheap checks
     from fitting import enable_compilation_cache, params_markdown, write_tables
-    from scenes.diff_render import RenderFitSettings
+    from scenes.photo.diff_render import RenderFitSettings
     from studies.image_fit import IMAGE_GRAZING_CUTOFF_DEG, ImageFitSettings, fit_images
 
     fit_options = options.fit_options(args, grazing_default=IMAGE_GRAZING_CUTOFF_DEG)

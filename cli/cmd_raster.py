@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 
-from . import options
+from export import SHADINGS
+from scenes.raster import LIGHTINGS
 
-SHADING_NAMES = ("pixel", "gouraud", "flat")
-LIGHTING_NAMES = ("physical", "d3d9")
+from . import options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -23,8 +23,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--fit", required=True, metavar="PARAMS_JSON", help="params.json of a fit")
     parser.add_argument("--scene", default="three-lights", help="scene (default three-lights)")
-    parser.add_argument("--shading", choices=SHADING_NAMES, default="pixel")
-    parser.add_argument("--lighting", choices=LIGHTING_NAMES, default="physical")
+    parser.add_argument("--shading", choices=SHADINGS, default="pixel")
+    parser.add_argument("--lighting", choices=LIGHTINGS, default="physical")
     parser.add_argument("--material", default=None, help="only this material's records")
     parser.add_argument("--model", default=None, help="only this model's records")
     options.add_render_options(parser, spp_default=256, size="256x256")
@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from export import select_records
     from fitting import read_params
     from scenes.raster import RasterOptions
-    from scenes.raster_outputs import raster_records
+    from scenes.raster.outputs import raster_records
 
     records = select_records(read_params(args.fit), material=args.material, model=args.model)
     raster_options = RasterOptions(
@@ -86,7 +86,7 @@ def _mach_bands(records, raster_options, out_dir) -> list:
     from pathlib import Path
 
     from brdf.outputs import prepare_output_dir, write_text_atomic
-    from scenes.mach_bands import mach_bands, write_mach_figure
+    from scenes.raster.mach import mach_bands, write_mach_figure
 
     paths = []
     summaries = []

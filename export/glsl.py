@@ -23,12 +23,12 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from brdf import InvalidParameterError, get_model
+from brdf import get_model
 
 from .albedo import albedo_table
 from .shader_source import PRELUDE, brdf_body, const_name, format_float
+from .shadings import check_shading
 
-SHADINGS = ("pixel", "gouraud", "flat")
 MAX_LIGHTS = 4
 """Lights of each kind a program takes (uniform array length)."""
 
@@ -200,14 +200,6 @@ def albedo_constants(table: np.ndarray) -> str:
     )
 
 
-def check_shading(shading: str) -> str:
-    if shading not in SHADINGS:
-        raise InvalidParameterError(
-            f"shading must be one of {', '.join(SHADINGS)}, got {shading!r}"
-        )
-    return shading
-
-
 def assemble_program(shade_source: str, shading: str, *, es: bool = False) -> tuple[str, str]:
     """(vertex, fragment) sources around `shade_source`, which defines ``vec3 shade(p, n)``.
 
@@ -249,7 +241,19 @@ def program_sources(
 
 
 def write_glsl(record: Mapping, out_dir, stem: str) -> list:
-    """Write ``<stem>.brdf.glsl``, ``<stem>.vert``/``.frag`` and ``<stem>.gouraud.vert/.frag``."""
+    """Write one record's GLSL files: the ``<stem>.brdf.glsl`` include, and the 330-core
+    programs ``<stem>.vert``/``.frag`` (per pixel) and ``<stem>.gouraud.vert``/``.frag``.
+
+    **Arguments:**
+
+    - `record`: a params.json record (``model``, ``params``).
+    - `out_dir`: the existing folder to write into.
+    - `stem`: the files' common name, ``<material>.<model>``.
+
+    **Returns:**
+
+    The five paths written.
+    """
     from pathlib import Path
 
     from brdf.outputs import write_text_atomic
