@@ -128,7 +128,9 @@ def spd_solve(a, b):
         root = jnp.sqrt(jnp.where(pivot > 0, pivot, 1.0))
         lower[j][j] = root
         for i in range(j + 1, n):
-            lower[i][j] = (a[..., i, j] - sum((lower[i][k] * lower[j][k] for k in range(j)), 0.0)) / root
+            lower[i][j] = (
+                a[..., i, j] - sum((lower[i][k] * lower[j][k] for k in range(j)), 0.0)
+            ) / root
     y = []
     for i in range(n):
         y.append((b[..., i] - sum((lower[i][k] * y[k] for k in range(i)), 0.0)) / lower[i][i])

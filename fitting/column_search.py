@@ -25,8 +25,8 @@ import numpy as np
 import optimistix as optx
 
 from . import column_sums
+from ._padding import FEATURE_FILLS, pad_to
 from .newton import EXACT_SUM_RTOL, MAX_STEP
-from .prepare import FEATURE_FILLS, pad_to
 from .problem import Problem
 from .transforms import model_transforms, physical
 

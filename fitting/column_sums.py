@@ -30,8 +30,8 @@ def column_values(problem: Problem, shape: Mapping, data: Mapping) -> tuple:
 
 
 def sum_layout(m: int) -> tuple[list[tuple[int, int]], int]:
-    """The Gram entries (j <= l) in the order S holds them, and len(S) (h follows, (3, m))."""
-    pairs = [(j, l) for j in range(m) for l in range(j, m)]
+    """The Gram entries (j <= k) in the order S holds them, and len(S) (h follows, (3, m))."""
+    pairs = [(j, k) for j in range(m) for k in range(j, m)]
     return pairs, len(pairs) + 3 * m
 
 
@@ -148,8 +148,8 @@ def column_sums(problem: Problem, transforms, data: Mapping, order: int):
         e = column_values(problem, _shape_jets(problem, transforms, u, data, order), data)
         terms = _Terms(order)
         aa = a * a
-        for index, (j, l) in enumerate(pairs):
-            terms.add(e[j] * e[l] * aa, index)
+        for index, (j, k) in enumerate(pairs):
+            terms.add(e[j] * e[k] * aa, index)
         for c in range(3):
             aya = a * ya[c]
             for j in range(m):

@@ -21,8 +21,7 @@ import numpy as np
 
 from brdf.merl_grid import N_CELLS, cell_directions, shared_cell_weights
 
-from .merge import MergeBasis, group_rows, merge_basis
-from .prepare import (
+from ._padding import (
     FEATURE_FILLS,
     aligned_empty,
     fitted_rows_mask,
@@ -30,6 +29,7 @@ from .prepare import (
     padded_empty,
     padded_length,
 )
+from .merge import MergeBasis, group_rows, merge_basis
 from .separable import SeparableForm
 
 FEATURE_CHUNK = 1 << 17

@@ -93,6 +93,7 @@ def variable(value, index: int, first, second) -> Jet:
 def of_scalar(fn: Callable, x: Jet, *args) -> Jet:
     """fn(x, *args) for a scalar jet x: fn's first and second derivatives in x by forward
     mode (one nested jvp of fn), then the chain rule."""
+
     def first(y):
         return jax.jvp(lambda z: fn(z, *args), (y,), (jnp.ones_like(y),))
 

@@ -15,6 +15,7 @@ from .nnls import nnls2
 from .problem import Problem
 from .transforms import model_transforms, physical
 
+
 def _power_moments(n, data: dict, order: int) -> jnp.ndarray:
     """(order + 1, 5) moments of a power lobe (`SeparableForm.power_scale`) at exponent n:
     row k sums e L^k times (b1, ya_0, ya_1, ya_2, e), with e = s2 x^n (0 where x <= 0) and

@@ -9,38 +9,28 @@ share one compiled solver.
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-import jax
 import numpy as np
 
 from brdf.errors import FitError, InvalidParameterError
 from brdf.merl import MERLTable
 from brdf.merl_grid import grid_position_of, is_shared_cell_weights
 
+from ._padding import (
+    FEATURE_FILLS,
+    aligned_empty,
+    cast_arrays,
+    fitted_rows_mask,
+    pad_rows,
+    padded,
+)
+from .grid import GridGeometry, grid_geometry
 from .merge import group_rows, merge_rows, merge_values
 from .metrics import DEFAULT_GRAZING_CUTOFF_DEG
 from .problem import Problem
-
-if TYPE_CHECKING:
-    from .grid import GridGeometry
-
-PAD_BUCKETS = 16
-FEATURE_FILLS = {"log_geometry": -np.inf, "cos_i": 1.0, "cos_o": 1.0}
-"""Values of padding rows, per feature (0 or False otherwise): they keep every lobe finite."""
-
-
-def fitted_rows_mask(wi, wo, weights, cutoff_deg: float) -> np.ndarray:
-    """Both cosines >= cos(cut-off) (and > 0), weights finite and > 0: the part of
-    `fitted_mask` that does not read the values."""
-    # Both cosines > 0 and >= cos(cut-off), in one comparison of the smaller one.
-    lowest = max(math.cos(math.radians(cutoff_deg)), np.finfo(np.float64).tiny)
-    mask = np.minimum(wi[:, 2], wo[:, 2]) >= lowest
-    mask &= np.isfinite(weights) & (weights > 0)
-    return mask
 
 
 def fitted_mask(
@@ -63,34 +53,6 @@ def solver_rows(arrays: Mapping) -> int:
         if key in arrays:
             return len(arrays[key])
     raise KeyError("no per-row array")
-
-
-def padded_length(n: int) -> int:
-    step = max(1, 2 ** max(0, int(math.floor(math.log2(max(n, 1)))) - int(math.log2(PAD_BUCKETS))))
-    return int(math.ceil(n / step) * step)
-
-
-def pad_rows(arrays: Mapping, n: int, fills: Mapping) -> dict:
-    """Pad every array's last axis from n to the bucketed length (fill per key, default 0)."""
-    return pad_to(arrays, n, padded_length(n), fills)
-
-
-def pad_to(arrays: Mapping, n: int, length: int, fills: Mapping) -> dict:
-    """Pad every array's last axis from n to `length` (fill per key, default 0); arrays of
-    another length (scalars) are kept as they are."""
-    extra = length - n
-    out = {}
-    for key, a in arrays.items():
-        if isinstance(a, Mapping):
-            out[key] = pad_to(a, n, length, fills)
-        elif extra == 0 or np.ndim(a) == 0:
-            out[key] = a
-        else:
-            a = np.asarray(a)[..., :n]
-            fill = fills.get(key, False if a.dtype == bool else 0.0)
-            widths = [(0, 0)] * (a.ndim - 1) + [(0, extra)]
-            out[key] = np.pad(a, widths, constant_values=fill)
-    return out
 
 
 def solver_arrays(problem: Problem, rows: FitRows, dtype, *, compress: bool = True) -> dict:
@@ -189,55 +151,6 @@ def _grid_subsample_arrays(problem: Problem, rows: FitRows, grid, dtype) -> dict
     return cast_arrays(arrays, dtype)
 
 
-ALIGNMENT = 64
-"""Bytes: JAX on the CPU reads a C-contiguous numpy argument so aligned in place; any other
-is copied on every call of a compiled solver (about 10 ms per 22 MB)."""
-
-
-def aligned_empty(shape, dtype=np.float64) -> np.ndarray:
-    """An uninitialised C-contiguous array whose data starts on an `ALIGNMENT` boundary."""
-    dtype = np.dtype(dtype)
-    shape = (shape,) if isinstance(shape, int) else tuple(shape)
-    size = math.prod(shape) * dtype.itemsize
-    buffer = np.empty(size + ALIGNMENT, dtype=np.uint8)
-    offset = -buffer.ctypes.data % ALIGNMENT
-    return buffer[offset : offset + size].view(dtype).reshape(shape)
-
-
-def aligned(a: np.ndarray) -> np.ndarray:
-    """`a` itself when C-contiguous and aligned (`ALIGNMENT`), else an aligned copy."""
-    if a.flags.c_contiguous and a.ctypes.data % ALIGNMENT == 0:
-        return a
-    out = aligned_empty(a.shape, a.dtype)
-    out[...] = a
-    return out
-
-
-def padded_empty(shape: tuple, n: int, dtype, fill=None) -> np.ndarray:
-    """An aligned array (read by JAX in place) of `shape`, its last axis filled from `n` on
-    with `fill` (default 0/False)."""
-    out = aligned_empty(shape, dtype)
-    out[..., n:] = (False if out.dtype == bool else 0.0) if fill is None else fill
-    return out
-
-
-def padded(a: np.ndarray, length: int, fill=None) -> np.ndarray:
-    """`a` (..., n) padded along its last axis to `length` with `fill` (default 0/False)."""
-    out = padded_empty((*a.shape[:-1], length), a.shape[-1], a.dtype, fill)
-    out[..., : a.shape[-1]] = a
-    return out
-
-
-def cast_arrays(arrays: dict, dtype) -> dict:
-    """The arrays as the solver reads them: floats in `dtype`, each aligned (`aligned`)."""
-
-    def cast(a):
-        a = np.asarray(a)
-        return aligned(a.astype(dtype, copy=False) if a.dtype.kind == "f" else a)
-
-    return jax.tree_util.tree_map(cast, arrays)
-
-
 @dataclass(frozen=True)
 class FitRows:
     """The fitted samples, float64: directions (n, 3), values (n, 3) f_r, weights (n,)
@@ -325,8 +238,6 @@ class FitRows:
 def _grid_rows(position: str, values, cutoff_deg: float) -> FitRows | None:
     """The full grid's fitted rows of a table's cell `values` (..., 3) at `position` (None
     where a fitted cell is missing: the general path then drops it)."""
-    from .grid import grid_geometry
-
     grid = grid_geometry(position, float(cutoff_deg))
     padded = grid.fitted_values(values.reshape(-1, 3))
     fitted = padded[:, : len(grid)].T

@@ -24,12 +24,6 @@ ALLOWED = {
     "studies": {"brdf", "export", "fitting", "scenes"},
     "cli": {"brdf", "export", "fitting", "scenes", "studies"},
 }
-KNOWN_CYCLES = {
-    # fitting: broken by the engine rewrite
-    frozenset({"fitting.grid", "fitting.prepare"}),
-    frozenset({"fitting.lobe_sums", "fitting.newton", "fitting.solve"}),
-}
-"""Import cycles tolerated for now, each as the set of its modules."""
 
 
 @dataclass(frozen=True)
@@ -246,5 +240,4 @@ def cycle_text(graph: dict[str, dict[str, int]], component: frozenset[str]) -> s
 def test_no_import_cycle():
     graph = import_graph()
     cycles = strongly_connected(graph)
-    unknown = [c for c in cycles if not any(c <= known for known in KNOWN_CYCLES)]
-    assert not unknown, "import cycles:\n" + "\n".join(cycle_text(graph, c) for c in unknown)
+    assert not cycles, "import cycles:\n" + "\n".join(cycle_text(graph, c) for c in cycles)

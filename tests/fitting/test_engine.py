@@ -88,7 +88,9 @@ def test_separable_form_matches_model_eval(name):
     wi, wo = _directions(rng, 500), _directions(rng, 500)
     model = MODELS[name]
     form = SEPARABLE_FORMS[name]
-    rng_params = {k: rng.uniform(0.05, 0.95, np.shape(v)) for k, v in model.default_params().items()}
+    rng_params = {
+        k: rng.uniform(0.05, 0.95, np.shape(v)) for k, v in model.default_params().items()
+    }
     with jax.enable_x64(True):
         p = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in rng_params.items()}
         expected = np.asarray(model.eval(p, jnp.asarray(wi), jnp.asarray(wo)))

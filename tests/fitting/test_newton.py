@@ -16,8 +16,8 @@ from fitting import FitOptions, newton, problem
 from fitting.engine import _stages
 from fitting.prepare import fit_rows, solver_arrays
 from fitting.separable import SEPARABLE_FORMS
-from fitting.transforms import model_transforms
 from fitting.solve import losses
+from fitting.transforms import model_transforms
 
 TRUTH = {
     "phong": {"kd": (0.5, 0.3, 0.2), "ks": (0.2, 0.3, 0.4), "exponent": 80.0},
