@@ -5,10 +5,10 @@ their first and second derivatives in the shape) and one small kernel that turns
 projected loss with its exact gradient and Hessian in the shape (`loss_kernel`). The pass
 runs over chunks of CHUNK_ROWS rows, summed on the host, so that one compiled pass serves
 every data size of more than half that: a full-grid fit's thinned search and its polish on
-all rows compile it once. The steps are damped Newton steps (`_search`): the shapes of
-layered models (glTF's clear coat: metallic, two roughnesses and the coat weight) meet
+all rows compile it once. The steps are trust-region Newton steps (`_search`): the shapes
+of layered models (glTF's clear coat: metallic, two roughnesses and the coat weight) meet
 regions where the loss is not convex, and a step that does not lower the loss is retried
-closer to steepest descent, as a trust region does, instead of along the same direction.
+within a smaller radius, closer to steepest descent, instead of along the same direction.
 
 The kernels run through the caller's `run(kind, problem, a, b)` (`fitting.engine`), which
 compiles and memoises them (`fitting.compiled`).
@@ -33,12 +33,6 @@ from .transforms import model_transforms, physical
 CHUNK_ROWS = 32768
 """Rows per pass kernel call (data sets above half this size are padded to a multiple)."""
 ROW_KEYS = ("s2", "ya", "features")
-DAMPING_START = 1e-3
-DAMPING_FACTOR = 4.0
-REJECTIONS = 12
-"""A search that cannot lower the loss after this many ever more damped trials has
-converged (the damping then reaches about DAMPING_START * DAMPING_FACTOR^12, 1.7e4 times
-the Hessian's scale)."""
 
 
 def pass_kernel(u, chunk: dict, problem: Problem):
@@ -136,52 +130,80 @@ def column_newton(problem: Problem, u0: Mapping, arrays: Mapping, run: Callable)
     }  # fmt: skip
 
 
-def damped_step(gradient: np.ndarray, hessian: np.ndarray, damping: float) -> np.ndarray:
-    """The Newton step of H + damping s I (s the largest |eigenvalue| of H), shifted to be
-    positive definite where it is not, at most MAX_STEP long (numpy, p <= 4)."""
+def trust_step(gradient: np.ndarray, hessian: np.ndarray, radius: float):
+    """(step, interior) minimising the quadratic model g.s + s.H.s / 2 within |s| <= radius
+    (numpy, p <= 4): the Newton step where H is positive definite and that step is inside,
+    else the step of H + sigma I with sigma >= max(0, -min eigenvalue) found by bisection so
+    that |s| = radius (the nearly flat directions a shape on its bound leaves take at most
+    the radius)."""
     eigenvalues, vectors = np.linalg.eigh(hessian)
+    projected = vectors.T @ gradient
     scale = float(np.max(np.abs(eigenvalues))) or 1.0
-    shifted = np.maximum(eigenvalues + damping * scale, 1e-8 * scale)
-    step = -vectors @ ((vectors.T @ gradient) / shifted)
-    length = float(np.linalg.norm(step))
-    return step * min(1.0, MAX_STEP / length) if length > 0 else step
+
+    def step(sigma):
+        return -vectors @ (projected / np.maximum(eigenvalues + sigma, 1e-14 * scale))
+
+    low = max(0.0, -float(np.min(eigenvalues)))
+    if low == 0.0 and float(np.min(eigenvalues)) > 1e-12 * scale:
+        newton = step(0.0)
+        if np.linalg.norm(newton) <= radius:
+            return newton, True
+    if np.linalg.norm(step(low)) <= radius:  # the "hard case": no sigma reaches the radius
+        return step(low), False
+    high = low + float(np.linalg.norm(gradient)) / radius + scale
+    for _ in range(60):  # |s(sigma)| falls as sigma grows
+        middle = 0.5 * (low + high)
+        low, high = (middle, high) if np.linalg.norm(step(middle)) > radius else (low, middle)
+    return step(high), False
 
 
 def _search(derivatives, u: np.ndarray, solver, max_steps: int):
-    """The damped Newton search from `u`: (u, steps, converged, the derivatives at the
-    last point evaluated).
+    """The trust-region Newton search from `u`: (u, steps, converged, the derivatives at
+    the last point evaluated).
 
-    Each step is the Newton step of the Hessian damped by `damping` (`damped_step`): 0
-    after a step that lowered the loss (from DAMPING_START on, it is divided by
-    DAMPING_FACTOR), a trial that does not lower the loss multiplies it by DAMPING_FACTOR
-    (from DAMPING_START) and is tried again, up to REJECTIONS times in a row (then no step
-    lowers the loss: converged). Converged when an undamped step, taken or proposed, is
-    below atol + rtol |u|, or the gradient vanishes."""
+    Each step minimises the exact quadratic model within the radius (`trust_step`); a
+    trial that lowers the loss is taken; the radius shrinks to a quarter of the step where
+    the loss fell by less than a quarter of what the model predicted, and doubles (up to
+    pi) where it fell by more than three quarters at the radius. Converged when a Newton
+    step inside the radius is below atol + rtol |u| (taken), when a taken step is, when the
+    best step within the radius would lower the loss by at most rtol times the loss (as
+    Levenberg-Marquardt's relative tolerance on the loss: a shape on a bound through its
+    sine transform, or one the data hardly determine, leaves a nearly flat direction), when
+    the radius falls below the tolerance, or when the gradient vanishes."""
     half_pi = math.pi / 2
 
     def tolerance(x):
         return solver.atol + solver.rtol * float(np.max(np.abs(x)))
 
     current = derivatives(u)
-    steps, damping, rejected = 0, 0.0, 0
+    steps, radius = 0, MAX_STEP
     while steps < max_steps:
         gradient = np.asarray(current["gradient"], dtype=np.float64)
+        hessian = np.asarray(current["hessian"], dtype=np.float64)
+        value = float(current["value"])
         if not np.any(gradient):
             return u, steps, True, current
-        step = damped_step(gradient, np.asarray(current["hessian"], dtype=np.float64), damping)
+        step, interior = trust_step(gradient, hessian, radius)
         trial = np.clip(u + step, -half_pi, half_pi).astype(u.dtype)
-        small = float(np.max(np.abs(trial - u))) <= tolerance(u)
-        if small and damping == 0.0:  # a full Newton step below the tolerance: taken
+        taken = trial - u
+        predicted = -(gradient @ taken + 0.5 * taken @ hessian @ taken)
+        if predicted <= solver.rtol * abs(value):
+            return u, steps, True, current
+        small = float(np.max(np.abs(taken))) <= tolerance(u)
+        if small and interior:  # a Newton step below the tolerance: taken
             return trial, steps + 1, True, current
         candidate = derivatives(trial)
-        if float(candidate["value"]) < float(current["value"]):
-            u, current, steps, rejected = trial, candidate, steps + 1, 0
+        gain = value - float(candidate["value"])
+        if gain > 0:
+            u, current, steps = trial, candidate, steps + 1
             if small:
                 return u, steps, True, current
-            damping = damping / DAMPING_FACTOR if damping > DAMPING_START else 0.0
-        else:
-            rejected += 1
-            if rejected > REJECTIONS:
-                return u, steps + 1, True, current
-            damping = max(damping * DAMPING_FACTOR, DAMPING_START)
+        ratio = gain / predicted
+        length = float(np.linalg.norm(taken))
+        if ratio < 0.25:
+            radius = 0.25 * length
+        elif ratio > 0.75 and not interior:
+            radius = min(2.0 * radius, math.pi)
+        if radius <= tolerance(u):
+            return u, steps + (0 if gain > 0 else 1), True, current
     return u, steps, False, current

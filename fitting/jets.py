@@ -68,9 +68,12 @@ class Jet:
 
     def __truediv__(self, other):
         if isinstance(other, Jet):
-            return self * other.apply(lambda x: 1.0 / x, lambda x: -1.0 / (x * x),
-                                      lambda x: 2.0 / (x * x * x))  # fmt: skip
+            return self * other.__rtruediv__(1.0)
         return self * (1.0 / other)
+
+    def __rtruediv__(self, other):
+        return self.apply(lambda x: 1.0 / x, lambda x: -1.0 / (x * x),
+                          lambda x: 2.0 / (x * x * x)) * other  # fmt: skip
 
     def apply(self, f: Callable, df: Callable, d2f: Callable) -> Jet:
         """phi(f) by the chain rule, phi' = df, phi'' = d2f."""
