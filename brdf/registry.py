@@ -39,10 +39,10 @@ MODELS: Mapping[str, BRDFModel] = MappingProxyType(
 """Registered models in order of evaluation cost (lambert < phong < blinn-phong <
 torrance-sparrow < ggx < gltf < gltf-clearcoat < ggx-two-lobe)."""
 
-DEFAULT_MODELS: tuple[str, ...] = ("lambert", "phong", "blinn-phong", "torrance-sparrow")
-"""The models fitted, reported and tried by model selection when none are named. The engine
-models are asked for by name (`--models ggx,...`): ggx fits a full MERL grid in 1 to 3 s, but
-the joint searches of gltf, gltf-clearcoat and ggx-two-lobe take minutes there."""
+DEFAULT_MODELS: tuple[str, ...] = ("lambert", "blinn-phong", "torrance-sparrow", "ggx", "gltf")
+"""The models fitted, reported and tried by model selection when none are named: the
+classics that fixed-function and older pipelines draw (Phong's mirror lobe is Blinn-Phong's
+family) and the two GGX models engines draw. The others are asked for by name."""
 
 
 def get_model(name: str | BRDFModel) -> BRDFModel:

@@ -7,11 +7,12 @@ import json
 import os
 import sys
 
+from brdf import MODELS
 from fitting import PRECISIONS, SOLVERS
 
 from . import options
 
-DEFAULT_BENCH_MODELS = ("blinn-phong", "torrance-sparrow", "phong")
+DEFAULT_BENCH_MODELS = tuple(MODELS)
 DEFAULT_NOISE = 0.01
 QUICK_STRIDE = 8
 QUICK_CATALOG = ("gold", "white-diffuse")
@@ -47,8 +48,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--precision", default="float64", help=" or ".join(PRECISIONS))
     parser.add_argument("--no-baseline", action="store_true", help="skip scipy (ours only)")
     parser.add_argument("--no-catalog", action="store_true",
-                        help="skip the catalog run (fit --catalog with phong, blinn-phong, "
-                        "torrance-sparrow; --quick: two materials at stride 8)")  # fmt: skip
+                        help="skip the catalog run (fit --catalog with the benched models; "
+                        "--quick: two materials at stride 8)")  # fmt: skip
     parser.add_argument("--json", metavar="FILE", help="write the records as JSON")
     parser.add_argument("--cache-dir", metavar="DIR",
                         help="persistent compilation cache (default ~/.cache/brdf-fit/jax)")  # fmt: skip
@@ -87,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     catalog = None
     if not args.no_catalog:
         materials = QUICK_CATALOG if args.quick else None
-        catalog = run_catalog_bench(materials, stride=QUICK_STRIDE if args.quick else 1)
+        catalog = run_catalog_bench(materials, names, stride=QUICK_STRIDE if args.quick else 1)
     if args.json:
         out = {"models": [r.to_record() for r in records],
                "pair": None if pair is None else pair.to_record(),

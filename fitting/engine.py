@@ -137,9 +137,8 @@ def _starts(model: BRDFModel, rows: FitRows, first: Problem, options: FitOptions
     rng = np.random.default_rng(options.seed)
     names = model.parameter_names
     seeded = [random_start(model, names, base, rng) for _ in range(options.restarts)]
-    if model.name == "ggx-two-lobe":  # from the one-lobe fit (variable projection, fast)
-        one = _fit_rows(get_model("ggx"), rows, replace(options, metric="ngan"), "", {}, 0.0)
-        return [*two_lobe_starts(one.params), base, *seeded]
+    if model.name == "ggx-two-lobe":  # a sharp coat over the measured lobe, or it as the coat
+        return [*two_lobe_starts(base), base, *seeded]
     return [base, *seeded]
 
 

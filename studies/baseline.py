@@ -6,8 +6,8 @@ grazing cut-off removed, zero weights removed), the same weights, the same uncon
 parameterisation (`fitting.transforms`, evaluated through the engine's own maps) and the same data-driven start (`fitting.init`).
 The residual is  r = sqrt(w / (3 sum w)) (y - f) cos(theta_i)  per sample and channel, so
 ``sum r^2`` is the engine's "ngan" loss. scipy runs "trf" with its default finite-difference
-('2-point') Jacobian. The model f_r is written in numpy from the geometric terms of
-`fitting._separable` (computed once per data set, as a careful user would).
+('2-point') Jacobian. Every registry model's f_r is written in numpy from the geometric terms
+of `fitting.separable` (computed once per data set, as a careful user would).
 """
 
 from __future__ import annotations
@@ -26,7 +26,8 @@ from fitting.separable import SEPARABLE_FORMS
 from fitting.starts import initial_params
 from fitting.transforms import Transform, model_transforms
 
-BASELINE_MODELS = ("phong", "blinn-phong", "torrance-sparrow")
+BASELINE_MODELS = tuple(SEPARABLE_FORMS)
+"""Every registry model has a numpy twin here (`_fitted_values`)."""
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,48 @@ def _to_physical(t: Transform, u: np.ndarray) -> np.ndarray:
 
     with jax.enable_x64(True):
         return np.asarray(t.to_physical(jnp.asarray(u, dtype=jnp.float64)), dtype=np.float64)
+
+
+def _ggx(alpha: float, f: Mapping) -> np.ndarray:
+    """V(alpha) = D G2 / (4 cos_i cos_o), GGX D and height-correlated Smith (`brdf.microfacet`)."""
+    a2 = alpha * alpha
+    up = np.isfinite(f["tan2"])
+    tan2 = np.where(up, f["tan2"], 0.0)
+    d = a2 * ((1.0 + tan2) / (a2 + tan2)) ** 2 / math.pi
+    ci, co = f["cos_i"], f["cos_o"]
+    v = 0.5 / (co * np.sqrt(ci * ci * (1.0 - a2) + a2) + ci * np.sqrt(co * co * (1.0 - a2) + a2))
+    return np.where(up, d * v, 0.0)
+
+
+def _gltf_base(p: Mapping, f: Mapping) -> np.ndarray:
+    """glTF's metallic-roughness f_r (3, N) (`brdf.gltf`)."""
+    c, m, w = p["base_color"][:, None], float(p["metallic"]), f["schlick"]
+    v = _ggx(max(float(p["roughness"]) ** 2, 1e-4), f)
+    fresnel_d = 0.04 + 0.96 * w
+    dielectric = (1.0 - fresnel_d) * c / math.pi + fresnel_d * v
+    return (1.0 - m) * dielectric + m * (c + (1.0 - c) * w) * v
+
+
+def _fitted_values(model_name: str, p: Mapping[str, np.ndarray], f: Mapping) -> np.ndarray:
+    """numpy twin of `model_name`'s f_r (3, N) from the separable form's features."""
+    if model_name in ("gltf", "gltf-clearcoat"):
+        value = _gltf_base(p, f)
+        if model_name == "gltf":
+            return value
+        weight = float(p["clearcoat"]) * (0.04 + 0.96 * np.clip(1.0 - f["cos_o"], 0.0, 1.0) ** 5)
+        coat = _ggx(max(float(p["clearcoat_roughness"]) ** 2, 1e-4), f)
+        return (1.0 - weight) * value + weight * coat
+    value = np.repeat((p["kd"] / math.pi)[:, None], len(next(iter(f.values()), [0.0])), axis=1)
+    if model_name == "lambert":
+        return value
+    if model_name in ("ggx", "ggx-two-lobe"):
+        fresnel = p["f0"][:, None] + (1.0 - p["f0"][:, None]) * f["schlick"]
+        value = value + p["ks"][:, None] * fresnel * _ggx(float(p["roughness"]), f)
+        if model_name == "ggx-two-lobe":
+            coat_fresnel = 0.04 + 0.96 * f["schlick"]
+            value = value + float(p["coat"]) * coat_fresnel * _ggx(float(p["coat_roughness"]), f)
+        return value
+    return value + p["ks"][:, None] * _lobe(model_name, p, f)[None, :]
 
 
 def _lobe(model_name: str, shape: Mapping[str, np.ndarray], f: Mapping) -> np.ndarray:
@@ -105,8 +148,7 @@ class BaselineProblem:
     def residual(self, u: np.ndarray) -> np.ndarray:
         """Flat residual (3 N,), channel-major, of the flat unconstrained parameters `u`."""
         p = self.physical(np.asarray(u, dtype=np.float64))
-        lobe = _lobe(self.model.name, p, self.features)
-        fitted = (p["kd"] / math.pi)[:, None] + p["ks"][:, None] * lobe[None, :]
+        fitted = _fitted_values(self.model.name, p, self.features)
         return ((self.values_t - fitted) * self.a).reshape(-1)
 
 

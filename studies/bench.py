@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from brdf import get_model
+from brdf import MODELS, get_model
 from brdf.errors import InvalidParameterError
 from brdf.heap import release_free_memory
 from brdf.merl import MERL_SHAPE, MERLTable, grid_directions, read_merl, representable, write_merl
@@ -50,7 +50,8 @@ BENCH_PARAMS: Mapping[str, object] = {
 }
 """The synthesised material: Blinn-Phong + Lambert, 7 parameters."""
 DEFAULT_NOISE = 0.01
-DEFAULT_BENCH_MODELS = ("blinn-phong", "torrance-sparrow", "phong")
+DEFAULT_BENCH_MODELS = tuple(MODELS)
+"""Every registry model, in the registry's order."""
 QUICK_STRIDE = 8
 LOSS_RTOL = 1e-9
 """Our loss counts as no higher than the baseline's within this relative slack (rounding)."""
@@ -247,8 +248,9 @@ def run_bench(
 
     stride: use every `stride`-th MERL cell per axis (1 = full resolution). repeats: timed
     steady-state calls of our fit per model (the median is reported). baseline: also run
-    scipy (models limited to phong, blinn-phong, torrance-sparrow). options: our fit's
-    options (`fitting.FitOptions`: solver, precision, restarts, ...; its seed is `seed`).
+    scipy on the identical residual (every registry model has a numpy twin). options: our
+    fit's options (`fitting.FitOptions`: solver, precision, restarts, ...; its seed is
+    `seed`).
     """
     names = [get_model(m).name for m in models]
     if baseline:

@@ -13,11 +13,13 @@ import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
+from brdf import MODELS
 from fitting import FitOptions, fit_many
 
 from .bench import measure_peak
 
-CATALOG_MODELS = ("phong", "blinn-phong", "torrance-sparrow")
+CATALOG_MODELS = tuple(MODELS)
+"""Every registry model, as `fit --catalog --models` with all of them."""
 
 
 @dataclass(frozen=True)

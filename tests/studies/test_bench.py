@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from brdf import get_model
+from brdf import MODELS, get_model
 from cli import main
 from fitting import FitOptions
 from fitting.metrics import metric_residual
@@ -27,7 +27,7 @@ def coarse_samples():
     return synthesize_bench_table(noise=0.01, seed=3).to_samples(stride=6)
 
 
-@pytest.mark.parametrize("model_name", ["phong", "blinn-phong", "torrance-sparrow"])
+@pytest.mark.parametrize("model_name", list(MODELS))
 def test_baseline_residual_equals_engine_residual(coarse_samples, model_name):
     """At one (non-optimal) point the numpy residual equals the engine's own residual
     (joint search, projection=False) and the metric's residual of model.eval."""
@@ -121,7 +121,8 @@ def test_cli_bench_quick_prints_table_and_writes_json(tmp_path, capsys):
     assert cells[5].endswith("x")
     assert "machine load" in printed
     catalog = written["catalog"]
-    assert catalog["materials"] == 2 and catalog["fits"] == 6 and catalog["converged"] == 6
+    assert catalog["materials"] == 2 and catalog["fits"] == 4 and catalog["converged"] == 4
+    assert catalog["models"] == ["blinn-phong", "phong"]
     assert catalog["wall_s"] >= catalog["synthesis_s"] > 0
     assert "| catalog fit |" in printed
     assert out.read_text() == json.dumps(written, sort_keys=True, indent=2) + "\n"
@@ -153,7 +154,7 @@ def test_bench_markdown_has_one_row_per_record(coarse_samples):
 
 
 def test_cli_bench_unknown_model_exits_2(tmp_path, capsys):
-    code = main(["bench", "--quick", "--models", "lambert", "--json", str(tmp_path / "b.json")])
+    code = main(["bench", "--quick", "--models", "lambertian", "--json", str(tmp_path / "b.json")])
     assert code == 2
-    assert "lambert" in capsys.readouterr().err
+    assert "lambertian" in capsys.readouterr().err
     assert not (tmp_path / "b.json").exists()
