@@ -237,8 +237,11 @@ class FitRows:
 
 def _grid_rows(position: str, values, cutoff_deg: float) -> FitRows | None:
     """The full grid's fitted rows of a table's cell `values` (..., 3) at `position` (None
-    where a fitted cell is missing: the general path then drops it)."""
+    where a fitted cell is missing, or none is fitted: the general path then drops it, or
+    says that nothing is left)."""
     grid = grid_geometry(position, float(cutoff_deg))
+    if not len(grid):
+        return None
     padded = grid.fitted_values(values.reshape(-1, 3))
     fitted = padded[:, : len(grid)].T
     if not np.isfinite(fitted).all():
