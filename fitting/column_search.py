@@ -71,7 +71,7 @@ def residual_kernel(point: dict, chunk: dict, problem: Problem):
     return jnp.sum(r * r)
 
 
-def _chunks(arrays: Mapping) -> list[dict]:
+def chunks(arrays: Mapping) -> list[dict]:
     """The per-row arrays in chunks of CHUNK_ROWS rows (padded to a multiple of it), or as
     one chunk when there are at most half as many rows (a thinned search's subsample, of
     more rows than that, shares the kernel of the full set's chunks)."""
@@ -93,13 +93,13 @@ def column_newton(problem: Problem, u0: Mapping, arrays: Mapping, run: Callable)
     compiled search (u, params, loss, rmse, relative_error, steps, result)."""
     names = problem.search_names
     dtype = np.asarray(arrays["s2"]).dtype
-    chunks = _chunks(arrays)
+    pieces = chunks(arrays)
     energy = np.asarray(arrays["energy"], dtype)
     constant = float(np.asarray(arrays.get("constant", 0.0)))
     small = {"energy": energy}
 
     def derivatives(u: np.ndarray) -> dict:
-        parts = [run("column-pass", problem, u, chunk) for chunk in chunks]
+        parts = [run("column-pass", problem, u, chunk) for chunk in pieces]
         s, s_u, s_uu = (sum(p[i] for p in parts) for i in range(3))
         point = {"s": s, "s_u": s_u, "s_uu": s_uu, "u": u}
         return {**run("column-loss", problem, point, small), "point": point}
@@ -118,7 +118,7 @@ def column_newton(problem: Problem, u0: Mapping, arrays: Mapping, run: Callable)
     loss = float(out["value"])
     if loss <= EXACT_SUM_RTOL * float(energy):  # near an exact fit: sum the residual
         exact = {"u": u, "linear": out["linear"]}
-        loss = sum(float(run("column-residual", problem, exact, c)) for c in chunks) + constant
+        loss = sum(float(run("column-residual", problem, exact, c)) for c in pieces) + constant
     params = {k: np.asarray(v) for k, v in out["params"].items()}
     e = float(energy)
     relative = math.sqrt(loss / e) if e > 0 else (0.0 if loss == 0 else math.inf)

@@ -35,6 +35,7 @@ from brdf.heap import release_free_memory
 from . import column_search
 from .active_set import search
 from .compiled import LEGACY_EMITTERS, QUICK, run_compiled
+from .determined import SPLIT_MODELS, resolve_split, split_sums
 from .metrics import is_linear
 from .newton import is_power_search, newton_solve
 from .options import FitOptions
@@ -261,8 +262,10 @@ def _fit_rows(
             polished.loss, polished.iterations + best.iterations, polished.params, polished.out
         )
 
-    errors = None
     status, message = _status(best, model, rows, stages, options, floor)
+    if status == "converged" and len(stages) == 1 and model.name in SPLIT_MODELS:
+        best, message = _determined_split(model, best, stages[0], arrays[0], rows, runner, message)
+    errors = None
     if options.standard_errors and status != "failed":
         errors = _standard_errors(model, best.params, rows, options, dtype, runner)
     return FitResult(
@@ -286,6 +289,24 @@ def _fit_rows(
             "prepare_s": prepare_s,
         },
     )
+
+
+def _determined_split(model, best: _StartRun, problem: Problem, arrays, rows: FitRows, runner,
+                      message: str) -> tuple[_StartRun, str]:  # fmt: skip
+    """`best` at the plausible ks / f0 split where the data do not determine it, with a note
+    (`fitting.determined`); as it is elsewhere."""
+    if not problem.projection:
+        return best, message
+    gram, h = split_sums(problem, best.params, best.out["u"], arrays, runner)
+    energy = rows.energy
+    resolved = resolve_split(model.name, best.params, gram, h, energy, best.loss, len(rows))
+    if resolved is None:
+        return best, message
+    params, loss, note = resolved
+    params = {k: np.asarray(v, dtype=np.float64) for k, v in params.items()}
+    relative = math.sqrt(loss / energy) if energy > 0 else 0.0
+    out = {**best.out, "loss": loss, "rmse": math.sqrt(max(loss, 0.0)), "relative_error": relative}
+    return _StartRun(loss, best.iterations, params, out), f"{message}; {note}"
 
 
 def _status(best: _StartRun, model, rows: FitRows, stages, options: FitOptions, floor: float):
