@@ -138,9 +138,12 @@ def resolve_split(model_name: str, params: Mapping, gram: np.ndarray, h: np.ndar
     note = (
         f"f0 not determined by the data ({why}: no grazing pairs separate ks from f0); "
         "the data determine the specular reflectance at normal incidence ks f0 = ("
-        + ", ".join(f"{x:.3g}" for x in p) + ") +- (" + ", ".join(f"{x:.2g}" for x in se_p)
+        + ", ".join(f"{x:.3g}" for x in p)
+        + ") +- ("
+        + ", ".join(f"{x:.2g}" for x in se_p)
         + "); reported at the plausible f0 = ("
-        + ", ".join(f"{x:.3g}" for x in chosen) + ") (0.04, a dielectric's, unless ks > 1 "
+        + ", ".join(f"{x:.3g}" for x in chosen)
+        + ") (0.04, a dielectric's, unless ks > 1 "
         "would follow: then ks = 1)"
     )
     return out, new_loss, note

@@ -23,7 +23,9 @@ def _samples(max_theta_deg: float, noise: float, n: int = 4000, seed: int = 1) -
     def directions(count):
         theta = np.radians(max_theta_deg) * np.sqrt(rng.uniform(size=count))
         phi = rng.uniform(0, 2 * np.pi, count)
-        return np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], 1)
+        return np.stack(
+            [np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], 1
+        )
 
     wi, wo = directions(n), directions(n)
     wo[: n // 2] = wi[: n // 2] * np.array([-1.0, -1.0, 1.0])  # mirror pairs: the lobe

@@ -367,7 +367,9 @@ def test_fit_a_cutoff_that_leaves_no_cell_of_the_full_grid_raises(full_grid_tabl
     with pytest.raises(FitError, match="no samples left"):
         fit("blinn-phong", full_grid_table, grazing_cutoff_deg=1e-9)
     with pytest.raises(FitError, match="no samples left"):
-        fit_many([("noisy", full_grid_table)], ["phong", "ggx"], FitOptions(grazing_cutoff_deg=1e-9))
+        fit_many(
+            [("noisy", full_grid_table)], ["phong", "ggx"], FitOptions(grazing_cutoff_deg=1e-9)
+        )
 
 
 def test_fit_unknown_model_raises():
