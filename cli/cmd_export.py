@@ -17,16 +17,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--material / --model), write DIR/<material>.<model>.<suffix>: glsl (.brdf.glsl include, "
         ".vert/.frag per pixel, .gouraud.vert/.frag), hlsl (.brdf.hlsl, .hlsl with VSMain/PSMain), "
         "brdf-explorer (.brdf), d3d9 (.d3d9.json: D3DMATERIAL9, the scene's D3DLIGHT9, render "
-        "states, and the in-scene error of the fixed-function approximation), mitsuba (.xml: the "
+        "states and the OpenGL equivalent, each fitted to the image its fixed-function pipeline "
+        "draws, with that image's in-scene error, linear and display-referred), mitsuba (.xml: the "
         "toolkit's exact brdf_<model> plugin, and for ggx, gltf and ggx-two-lobe the closest "
         "built-in Mitsuba BSDF in a comment, its in-scene error rendered and printed), "
-        "gltf (.gltf: a glTF 2.0 asset with the material on a UV sphere; gltf records only).",
+        "gltf (.gltf: a glTF 2.0 asset with the material on a UV sphere; it exports the "
+        "gltf and gltf-clearcoat records and names the records it skips).",
     )
     parser.add_argument("params", metavar="PARAMS_JSON", help="params.json of a fit")
     parser.add_argument("--format", required=True, choices=tuple(FORMATS))
     parser.add_argument("--out-dir", required=True)
     parser.add_argument("--material", default=None, help="only this material's records")
-    parser.add_argument("--model", default=None, help="only this model's records")
+    parser.add_argument("--model", default=None,
+                        help="only this model's records, or these models' (a comma list)")  # fmt: skip
     parser.add_argument("--scene", default="three-lights",
                         help="the d3d9 export's scene; for mitsuba, the scene(s), a comma list, "
                         "the built-in substitution is measured in (default three-lights)")  # fmt: skip
@@ -45,7 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from brdf import check_output_dir
-    from export import ExportOptions, export_records, select_records
+    from export import ExportOptions, export_records, records_for_format, select_records
     from fitting import read_params
     from scenes.scene_defs import get_scene, parse_scene_list
 
@@ -54,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
     spec = get_scene(scene_names[0])
     check_output_dir(args.out_dir)
     records = select_records(read_params(args.params), material=args.material, model=args.model)
+    records, skipped = records_for_format(records, args.format)
     substitutions = []
     if measure:
         from scenes.mitsuba.substitution import measure_substitution
@@ -67,20 +71,28 @@ def run(args: argparse.Namespace) -> int:
             extra = {"substitution": sub.measured} if sub.measured is not None else {}
             measured_records.append({**r, **extra})
         records = measured_records
-    options = ExportOptions(scene=spec.name, lights=spec.lights, camera=spec.camera)
+    mesh = None
+    if args.format == "d3d9":
+        from scenes.raster.pipeline import fixed_function_mesh
+
+        mesh = fixed_function_mesh(spec)
+    options = ExportOptions(scene=spec.name, lights=spec.lights, camera=spec.camera, mesh=mesh)
     results = export_records(
         records, args.format, args.out_dir, options=options, force=not args.no_force
     )
+    if skipped:
+        from export import get_format
+
+        names = ", ".join(f"{r.get('material')}/{r.get('model')}" for r in skipped)
+        takes = ", ".join(get_format(args.format).models)
+        print(f"skipped {len(skipped)} record(s) the {args.format} export does not take "
+              f"(it takes {takes}): {names}")  # fmt: skip
     for r in results:
         line = f"{r.material:<24} {r.model:<18} {len(r.paths)} file(s)"
-        if "relative_l2" in r.info:
-            psnr = "inf" if r.info["psnr"] is None else f"{r.info['psnr']:.1f}"
-            kind = "exact" if r.info["exact"] else "approx."
-            line += (
-                f"  fixed function in {spec.name}: {kind}, rel. L2 "
-                f"{r.info['relative_l2']:.4f}, PSNR {psnr} dB"
-            )
         print(line)
+        for api, info in (("d3d9", r.info), ("opengl", r.info.get("opengl"))):
+            if info and "relative_l2" in info:
+                print(f"  {api:<6} in {spec.name}: {_fixed_function_line(info)}")
     if substitutions:
         from scenes.mitsuba.substitution import substitution_line
 
@@ -91,3 +103,17 @@ def run(args: argparse.Namespace) -> int:
                 print(substitution_line(sub, error))
     print(f"wrote {sum(len(r.paths) for r in results)} files under {args.out_dir}")
     return 0
+
+
+def _fixed_function_line(info) -> str:
+    def db(value):
+        return "inf" if value is None else f"{value:.1f}"
+
+    verdict = (
+        "exact per vertex" if info["exact"] else ("close" if info["close"] else "cannot come close")
+    )
+    return (
+        f"{verdict}: rel. L2 {info['relative_l2']:.4f} linear (PSNR {db(info['psnr'])} dB), "
+        f"{info['display_relative_l2']:.4f} display-referred (PSNR {db(info['display_psnr'])} "
+        f"dB), exposure {info['exposure']:g}"
+    )

@@ -20,6 +20,7 @@ _SOURCES: dict[str, tuple[str, ...]] = {
         "export_records",
         "get_format",
         "safe_name",
+        "records_for_format",
         "select_records",
     ),
     "shadings": ("SHADINGS", "check_shading"),

@@ -27,6 +27,11 @@ class ExportOptions:
     attribute; the d3d9 export needs at least one."""
     camera: object = None
     """The scene's `Camera` record (read by attribute); the d3d9 export needs it."""
+    mesh: object = None
+    """The scene's object as the fixed-function pipeline draws it (`export.fixed_function.Mesh`,
+    e.g. `scenes.raster.pipeline.fixed_function_mesh`); the d3d9 export needs it."""
+    fit_resolution: tuple[int, int] = (128, 128)
+    """(width, height) of the d3d9 export's in-scene comparison."""
 
 
 @dataclass(frozen=True)
@@ -100,11 +105,12 @@ def _gltf(record, out_dir, stem, options):
 def _d3d9(record, out_dir, stem, options):
     from .d3d9 import write_d3d9
 
-    if options.camera is None or not options.lights:
-        raise InvalidParameterError("the d3d9 export needs the scene's lights and camera")
+    if options.camera is None or not options.lights or options.mesh is None:
+        raise InvalidParameterError("the d3d9 export needs the scene's lights, camera and mesh")
     return write_d3d9(
-        record, out_dir, stem, lights=options.lights, camera=options.camera, scene=options.scene
-    )
+        record, out_dir, stem, lights=options.lights, camera=options.camera, mesh=options.mesh,
+        scene=options.scene, resolution=options.fit_resolution,
+    )  # fmt: skip
 
 
 FORMATS: Mapping[str, ExportFormat] = MappingProxyType(
@@ -162,25 +168,29 @@ def safe_name(name: str) -> str:
 def select_records(
     records: Sequence[Mapping], *, material: str | None = None, model: str | None = None
 ) -> list[Mapping]:
-    """The records of one material and one model.
+    """The records of one material and some models.
 
     **Arguments:**
 
     - `records`: params.json records (mappings with ``material``, ``model``, ``params``).
     - `material`: keep this material's records only (None: every material).
-    - `model`: keep this model's records only (None: every model); an unknown name raises
+    - `model`: keep the records of this model, or of these models as a comma-separated list
+      (``"gltf,gltf-clearcoat"``; None: every model); an unknown name raises
       `UnknownNameError`.
 
     **Returns:**
 
     The matching records, in their order; `InvalidParameterError` when none matches.
     """
-    model_name = get_model(model).name if model else None
+    names = [n.strip() for n in (model or "").split(",") if n.strip()]
+    if model is not None and not names:
+        raise InvalidParameterError(f"--model: no model named in {model!r}")
+    wanted = {get_model(n).name for n in names}
     chosen = [
         r
         for r in records
         if (material is None or r.get("material") == material)
-        and (model_name is None or r.get("model") == model_name)
+        and (not wanted or r.get("model") in wanted)
     ]
     if not chosen:
         have = sorted({f"{r.get('material')}/{r.get('model')}" for r in records})
@@ -189,6 +199,26 @@ def select_records(
             f"(records: {', '.join(have) or 'none'})"
         )
     return chosen
+
+
+def records_for_format(records: Sequence[Mapping], fmt: str) -> tuple[list, list]:
+    """(taken, skipped): the records whose model format `fmt` takes, and the others.
+
+    `InvalidParameterError` naming the models it takes when it takes none of them.
+    """
+    export_format = get_format(fmt)
+    if export_format.models is None:
+        return list(records), []
+    taken = [r for r in records if r.get("model") in export_format.models]
+    skipped = [r for r in records if r.get("model") not in export_format.models]
+    if not taken:
+        have = ", ".join(sorted({f"{r.get('material')}/{r.get('model')}" for r in records}))
+        raise InvalidParameterError(
+            f"the {fmt} export takes records of {', '.join(export_format.models)} only, and "
+            f"none of these is one ({have or 'no records'}): fit with --models "
+            f"{','.join(export_format.models)}"
+        )
+    return taken, skipped
 
 
 def export_records(

@@ -148,6 +148,12 @@ _FRAGMENT_MAIN["flat"] = _FRAGMENT_MAIN["gouraud"].replace(
 )
 
 
+def pixel_vertex_main() -> str:
+    """The vertex stage of per-pixel programs: world position and normal as varyings
+    (``v_position``, ``v_normal``), after `UNIFORMS`."""
+    return _VERTEX_MAIN["pixel"]
+
+
 def version_header(es: bool = False) -> str:
     """``#version 330 core``, or the GLSL ES 3.00 header with its precision statements."""
     if es:

@@ -1,11 +1,15 @@
-"""Lighting for the OpenGL rasteriser: the Direct3D 9 fixed-function equations in GLSL, and
+"""Lighting for the OpenGL rasteriser: the Direct3D 9 fixed-function pipeline in GLSL, and
 the uniform values of both lighting modes (physical and d3d9) from the scene's light records.
 
-The d3d9 ``shade()`` is the same equations as `export.d3d9_equations.d3d9_lighting` (the numpy
-reference the tests compare it with): global + per-light ambient, diffuse and specular
-colours, Attenuation 1 / (att0 + att1 d + att2 d^2) and 0 beyond Range, the spot factor with
-Theta, Phi and Falloff, Emissive, LOCALVIEWER half vectors, and optional clamping of the
-colour and the specular colour to [0, 1] before they are added.
+The d3d9 program draws as the hardware does (`export.fixed_function`, the numpy reference the
+tests compare it with): ``ffp_colours()`` evaluates `export.d3d9_equations` (global +
+per-light ambient, diffuse and specular, Attenuation 1 / (att0 + att1 d + att2 d^2) and 0
+beyond Range, the spot factor with Theta, Phi and Falloff, Emissive, LOCALVIEWER half
+vectors); per vertex (``gouraud``, ``flat``) the diffuse and the specular colour (oD0, oD1)
+are each saturated to [0, 1] and interpolated as two varyings (flat: the first vertex's, as
+D3D9), and the fragment adds them, saturates the sum and stores it in the 8-bit sRGB back buffer;
+``pixel`` evaluates the same per fragment. ``u_clamp = 0`` skips the saturations and the
+rounding.
 """
 
 from __future__ import annotations
@@ -38,7 +42,9 @@ uniform vec3 u_d3d_direction[D3D_MAX_LIGHTS];
 uniform vec3 u_d3d_attenuation[D3D_MAX_LIGHTS];   // att0, att1, att2
 uniform vec4 u_d3d_cone[D3D_MAX_LIGHTS];          // Range, Falloff, Theta, Phi
 
-vec3 shade(vec3 p, vec3 n) {
+// The two fixed-function colours at world point p with unit normal n, before saturation:
+// colour (oD0: ambient + diffuse + emissive) and spec (oD1).
+void ffp_colours(vec3 p, vec3 n, out vec3 colour, out vec3 spec) {
     vec3 ambient = u_global_ambient;
     vec3 diffuse = vec3(0.0);
     vec3 specular = vec3(0.0);
@@ -70,15 +76,100 @@ vec3 shade(vec3 p, vec3 n) {
             specular += pow(n_h, u_mat_power) * att * u_d3d_specular[i];
         }
     }
-    vec3 colour = u_mat_ambient * ambient + u_mat_diffuse * diffuse + u_mat_emissive;
-    vec3 spec = u_specular_enable != 0 ? u_mat_specular * specular : vec3(0.0);
-    if (u_clamp != 0) {
-        return min(clamp(colour, 0.0, 1.0) + clamp(spec, 0.0, 1.0), vec3(1.0));
-    }
-    return colour + spec;
+    colour = u_mat_ambient * ambient + u_mat_diffuse * diffuse + u_mat_emissive;
+    spec = u_specular_enable != 0 ? u_mat_specular * specular : vec3(0.0);
+}
+
+vec3 ffp_saturate(vec3 c) {
+    return u_clamp != 0 ? clamp(c, 0.0, 1.0) : c;
 }
 """
 )
+
+FRAMEBUFFER_SOURCE = """\
+uniform int u_clamp;
+uniform float u_framebuffer_levels;  // 2^bits - 1 of the back buffer; 0: a float buffer
+
+vec3 srgb_encode(vec3 x) {
+    return mix(12.92 * x, 1.055 * pow(x, vec3(1.0 / 2.4)) - 0.055, step(vec3(0.0031308), x));
+}
+
+vec3 srgb_decode(vec3 c) {
+    return mix(c / 12.92, pow((c + 0.055) / 1.055, vec3(2.4)), step(vec3(0.04045), c));
+}
+
+// The pixel pipeline: the two colours added, saturated and stored in an sRGB back buffer
+// (D3DRS_SRGBWRITEENABLE): encoded, rounded to the buffer's levels, decoded.
+vec3 ffp_pixel(vec3 colour, vec3 spec) {
+    vec3 c = colour + spec;
+    if (u_clamp == 0) {
+        return c;
+    }
+    c = clamp(c, 0.0, 1.0);
+    if (u_framebuffer_levels <= 0.0) {
+        return c;
+    }
+    return srgb_decode(floor(srgb_encode(c) * u_framebuffer_levels + 0.5) / u_framebuffer_levels);
+}
+"""
+
+_D3D9_VERTEX = """\
+in vec3 a_position;
+in vec3 a_normal;
+{qualifier}out vec3 v_diffuse;
+{qualifier}out vec3 v_specular;
+
+void main() {{
+    vec4 world = u_model * vec4(a_position, 1.0);
+    vec3 colour, spec;
+    ffp_colours(world.xyz, normalize(u_normal_matrix * a_normal), colour, spec);
+    v_diffuse = ffp_saturate(colour);
+    v_specular = ffp_saturate(spec);
+    gl_Position = u_view_projection * world;
+}}
+"""
+
+_D3D9_FRAGMENT = """\
+{qualifier}in vec3 v_diffuse;
+{qualifier}in vec3 v_specular;
+out vec4 frag_color;
+
+void main() {{
+    frag_color = vec4(ffp_pixel(v_diffuse, v_specular), 1.0);
+}}
+"""
+
+_D3D9_PIXEL_FRAGMENT = """\
+in vec3 v_position;
+in vec3 v_normal;
+out vec4 frag_color;
+
+void main() {
+    vec3 colour, spec;
+    ffp_colours(v_position, normalize(v_normal), colour, spec);
+    frag_color = vec4(ffp_pixel(ffp_saturate(colour), ffp_saturate(spec)), 1.0);
+}
+"""
+
+
+def d3d9_program(shading: str) -> tuple[str, str]:
+    """(vertex, fragment) GLSL 330 of the fixed-function pipeline for `shading`: ``gouraud``
+    and ``flat`` light the vertices, ``pixel`` the fragments (see the module docstring)."""
+    from export import check_shading
+    from export.glsl import MAX_LIGHTS, UNIFORMS, version_header
+
+    check_shading(shading)
+    common = version_header() + f"#define BRDF_MAX_LIGHTS {MAX_LIGHTS}\n" + UNIFORMS + "\n"
+    framebuffer = FRAMEBUFFER_SOURCE.replace("uniform int u_clamp;\n", "")
+    if shading == "pixel":
+        from export.glsl import pixel_vertex_main
+
+        fragment = common + D3D9_SHADE + "\n" + framebuffer + "\n" + _D3D9_PIXEL_FRAGMENT
+        return common + pixel_vertex_main(), fragment
+    qualifier = "flat " if shading == "flat" else ""
+    vertex = common + D3D9_SHADE + "\n" + _D3D9_VERTEX.format(qualifier=qualifier)
+    fragment = version_header() + FRAMEBUFFER_SOURCE + "\n"
+    return vertex, fragment + _D3D9_FRAGMENT.format(qualifier=qualifier)
 
 
 def _rgb(c: Mapping) -> tuple[float, float, float]:
@@ -101,8 +192,11 @@ def d3d9_uniforms(
     *,
     clamp: bool = True,
     specular_enable: bool = True,
+    framebuffer_bits: int | None = 8,
 ) -> dict:
-    """Uniform name -> value for `D3D9_SHADE` (D3DMATERIAL9 / D3DLIGHT9 dict records)."""
+    """Uniform name -> value for `d3d9_program` (D3DMATERIAL9 / D3DLIGHT9 dict records;
+    `ambient_rgb` the colour D3DRS_AMBIENT stands for; `framebuffer_bits` per channel of the
+    back buffer, None for a float one)."""
     if len(lights) > MAX_D3D_LIGHTS:
         raise ValueError(f"at most {MAX_D3D_LIGHTS} D3D9 lights, got {len(lights)}")
     n = MAX_D3D_LIGHTS
@@ -114,6 +208,7 @@ def d3d9_uniforms(
         "u_mat_power": float(material["Power"]),
         "u_global_ambient": tuple(float(x) for x in ambient_rgb),
         "u_clamp": int(clamp),
+        "u_framebuffer_levels": 0.0 if framebuffer_bits is None else float(2**framebuffer_bits - 1),
         "u_specular_enable": int(specular_enable),
         "u_d3d_count": len(lights),
         "u_d3d_type": _padded([_TYPES[light["Type"]] for light in lights], n, 1),

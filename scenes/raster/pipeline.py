@@ -23,7 +23,7 @@ import numpy as np
 
 from ..scene_defs import LOWPOLY_SEGMENTS, SceneSpec, get_scene, uv_sphere
 from .gl import gl_context
-from .lighting import D3D9_SHADE, d3d9_uniforms, physical_uniforms, set_uniforms
+from .lighting import d3d9_program, d3d9_uniforms, physical_uniforms, set_uniforms
 from .options import RasterOptions
 
 SPHERE_SEGMENTS = (256, 512)
@@ -95,16 +95,34 @@ def _mesh(geometry: str, face_normals: bool) -> tuple[np.ndarray, np.ndarray]:
     return mesh
 
 
+def fixed_function_mesh(spec: SceneSpec, shading: str = "gouraud"):
+    """The scene's object as an indexed `export.fixed_function.Mesh` (the same triangles as
+    `scene_mesh`; face normals split the vertices per face), built once per kind."""
+    return _indexed_mesh(spec.geometry, shading == "flat" or spec.geometry == "lowpoly-flat")
+
+
+@functools.cache
+def _indexed_mesh(geometry: str, face_normals: bool):
+    from export.fixed_function import Mesh
+
+    segments = SPHERE_SEGMENTS if geometry == "sphere" else LOWPOLY_SEGMENTS
+    vertices, faces = uv_sphere(*segments)
+    if not face_normals:
+        return Mesh(vertices, vertices, faces)
+    positions, normals = _mesh(geometry, True)
+    return Mesh(positions, normals, np.arange(len(positions)).reshape(-1, 3))
+
+
 # --- Programs ---------------------------------------------------------------------------------
 
 
 def program_for(model: str | None, params: Mapping | None, options: RasterOptions):
     """(vertex, fragment) GLSL for the fitted model (physical) or the D3D9 equations."""
-    from export.glsl import assemble_program, program_sources
+    from export.glsl import program_sources
 
     if options.lighting == "physical":
         return program_sources(model, params, shading=options.shading)
-    return assemble_program(D3D9_SHADE, options.shading)
+    return d3d9_program(options.shading)
 
 
 def common_uniforms(spec: SceneSpec, resolution: tuple[int, int]) -> dict:
@@ -137,10 +155,14 @@ class RasterImage:
 def draw(
     spec: SceneSpec, vertex: str, fragment: str, uniforms: Mapping, options: RasterOptions
 ) -> RasterImage:
-    """Draw the scene's mesh with the program and uniforms; box-filtered float image."""
+    """Draw the scene's mesh with the program and uniforms; box-filtered float image. Flat
+    shading takes the colour of a triangle's first vertex with d3d9 lighting (as Direct3D 9),
+    of its last one otherwise (as OpenGL)."""
     import moderngl
 
     ctx = gl_context()
+    first = options.lighting == "d3d9"
+    provoking = moderngl.FIRST_VERTEX_CONVENTION if first else moderngl.LAST_VERTEX_CONVENTION
     start = time.perf_counter()
     s = options.supersample
     w, h = options.resolution
@@ -159,7 +181,11 @@ def draw(
     ctx.enable(moderngl.DEPTH_TEST)
     ctx.disable(moderngl.CULL_FACE)
     fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-    vao.render(moderngl.TRIANGLES)
+    ctx.provoking_vertex = provoking
+    try:
+        vao.render(moderngl.TRIANGLES)
+    finally:
+        ctx.provoking_vertex = moderngl.LAST_VERTEX_CONVENTION
     raw = np.frombuffer(fbo.read(components=4, dtype="f4"), dtype=np.float32)
     pixels = raw.reshape(h * s, w * s, 4)[::-1, :, :3]
     image = pixels.reshape(h, s, w, s, 3).mean(axis=(1, 3), dtype=np.float64)
@@ -179,34 +205,47 @@ def rasterize(
 ) -> RasterImage:
     """Draw `scene_name` with the fitted `model`/`params`.
 
-    Lighting ``physical`` uses the exported GLSL program; ``d3d9`` uses the fixed-function
-    equations with `d3d9` = (material, lights, ambient) records, by default the best
-    approximation of the fitted model that the d3d9 export computes.
+    Lighting ``physical`` uses the exported GLSL program; ``d3d9`` draws as the Direct3D 9
+    fixed-function pipeline does, with `d3d9` = (material, lights, ambient) records or
+    (material, lights, ambient, exposure), by default the material the d3d9 export fits
+    for the scene; its image (radiance / exposure) is multiplied by the exposure, so that
+    both lightings give radiance.
     """
     spec = get_scene(scene_name)
     from export.glsl import MAX_LIGHTS
 
     vertex, fragment = program_for(model, params, options)
+    exposure = 1.0
     if options.lighting == "physical":
         uniforms = physical_uniforms(spec.lights, MAX_LIGHTS)
     else:
         if d3d9 is None:
             from export.d3d9 import fit_fixed_function
 
-            fit = fit_fixed_function(model, params, spec.lights, spec.camera)
-            d3d9 = (fit.material, fit.lights, fit.ambient)
-        material, lights, ambient = d3d9
+            fit = fit_fixed_function(
+                model, params, spec.lights, spec.camera, fixed_function_mesh(spec)
+            )
+            d3d9 = (fit.material, fit.lights, fit.ambient, fit.exposure)
+        material, lights, ambient, *scale = d3d9
+        exposure = float(scale[0]) if scale else 1.0
         uniforms = d3d9_uniforms(material, list(lights), ambient, clamp=options.clamp)
-    return draw(spec, vertex, fragment, uniforms, options)
+    image = draw(spec, vertex, fragment, uniforms, options)
+    if exposure == 1.0:
+        return image
+    return RasterImage((image.image * exposure).astype(np.float32), image.setup_s, image.draw_s)
 
 
 def vertex_colours(
-    scene_name: str, vertex_source: str, uniforms: Mapping, shading: str = "gouraud"
+    scene_name: str,
+    vertex_source: str,
+    uniforms: Mapping,
+    shading: str = "gouraud",
+    varying: str = "v_color",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Run a lighting vertex shader over the scene's mesh with transform feedback.
 
-    Returns (positions, normals, ``v_color``) per vertex: what the pipeline computes at the
-    vertices, before interpolation.
+    Returns (positions, normals, `varying`) per vertex: what the pipeline computes at the
+    vertices, before interpolation (the d3d9 program's are ``v_diffuse`` and ``v_specular``).
     """
     from .gl import transform_feedback
 
@@ -216,7 +255,7 @@ def vertex_colours(
     colours = transform_feedback(
         vertex_source,
         {"a_position": positions, "a_normal": normals},
-        "v_color",
+        varying,
         prepare=lambda program: _apply(program, values),
     )
     return positions, normals, colours

@@ -26,12 +26,14 @@ from export.d3d9_equations import (
 )
 from export.mitsuba_xml import bsdf_xml
 from export.shader_source import SNIPPETS
-from scenes.scene_defs import AMBIENT_LIGHTS, CAMERA, SCENES, THREE_LIGHTS, PointLight
+from scenes.raster.pipeline import fixed_function_mesh
+from scenes.scene_defs import AMBIENT_LIGHTS, CAMERA, SCENES, THREE_LIGHTS, PointLight, get_scene
 
 ROOT = Path(__file__).resolve().parents[2]
 
 RECORDS = [{"material": "paint", "model": m, "params": fitted(m)} for m in MODELS]
-SCENE = ExportOptions("three-lights", THREE_LIGHTS, CAMERA)
+SPHERE = fixed_function_mesh(get_scene("three-lights"))
+SCENE = ExportOptions("three-lights", THREE_LIGHTS, CAMERA, SPHERE, (16, 16))
 
 
 def test_every_registry_model_has_one_snippet():
@@ -166,35 +168,35 @@ def test_d3d9_equations_by_hand():
 
 
 def test_d3d9_lambert_mapping_is_exact_up_to_the_spot_shape():
-    fit = fit_fixed_function(
-        "lambert", FITTED["lambert"], THREE_LIGHTS, CAMERA, resolution=(48, 48)
-    )
-    assert fit.exact
-    assert [fit.material["Diffuse"][c] for c in "rgb"] == pytest.approx(FITTED["lambert"]["kd"])
-    assert fit.relative_l2 < 0.01  # only the spot's transition differs
-    no_spot = fit_fixed_function(
-        "lambert", FITTED["lambert"], THREE_LIGHTS[:2], CAMERA, resolution=(48, 48)
-    )
-    assert no_spot.relative_l2 < 1e-12
-    ambient = fit_fixed_function(
-        "lambert", FITTED["lambert"], AMBIENT_LIGHTS, CAMERA, resolution=(48, 48)
-    )
-    assert ambient.ambient == (1.0, 1.0, 1.0) and ambient.relative_l2 < 1e-12
+    def fit(lights):
+        return fit_fixed_function(
+            "lambert", FITTED["lambert"], lights, CAMERA, SPHERE, resolution=(48, 48)
+        )
+
+    three = fit(THREE_LIGHTS)
+    assert three.exact and three.exposure == 1.0
+    assert [three.material["Diffuse"][c] for c in "rgb"] == pytest.approx(FITTED["lambert"]["kd"])
+    assert three.relative_l2 < 0.015  # the spot's transition, Gouraud, the 8-bit buffer
+    no_spot = fit(THREE_LIGHTS[:2])
+    assert no_spot.relative_l2 < 0.01 and no_spot.relative_l2 < three.relative_l2
+    ambient = fit(AMBIENT_LIGHTS)
+    assert ambient.ambient == (1.0, 1.0, 1.0) and ambient.relative_l2 < 0.005
 
 
 @pytest.mark.parametrize("name", ["phong", "blinn-phong", "torrance-sparrow"])
 def test_d3d9_specular_models_get_an_approximation_with_its_error(name):
-    fit = fit_fixed_function(name, fitted(name), THREE_LIGHTS, CAMERA, resolution=(48, 48))
+    fit = fit_fixed_function(name, fitted(name), THREE_LIGHTS, CAMERA, SPHERE, resolution=(48, 48))
     assert not fit.exact
     assert 0.0 < fit.relative_l2 < 0.5 and fit.psnr > 25.0
     assert fit.material["Power"] > 1.0 and fit.material["Specular"]["r"] > 0.0
     single = PointLight("key", (2.5, 2.5, 3.0), (20.0, 20.0, 20.0))
-    alone = fit_fixed_function(name, fitted(name), (single,), CAMERA, resolution=(48, 48))
+    alone = fit_fixed_function(name, fitted(name), (single,), CAMERA, SPHERE, resolution=(48, 48))
     assert alone.relative_l2 < fit.relative_l2 * 3
 
 
 def test_d3d9_json_document(tmp_path):
-    export_records(RECORDS[2:3], "d3d9", tmp_path, options=SCENE)
+    options = ExportOptions("three-lights", THREE_LIGHTS, CAMERA, SPHERE, (32, 32))
+    export_records(RECORDS[2:3], "d3d9", tmp_path, options=options)
     doc = json.loads((tmp_path / "paint.blinn-phong.d3d9.json").read_text())
     assert set(doc["D3DMATERIAL9"]) == {"Diffuse", "Ambient", "Specular", "Emissive", "Power"}
     assert [light["Name"] for light in doc["D3DLIGHT9"]] == ["key", "fill", "rim"]
@@ -205,7 +207,8 @@ def test_d3d9_json_document(tmp_path):
     states = doc["render_states"]
     assert states["D3DRS_SPECULARENABLE"] and states["D3DRS_LOCALVIEWER"]
     assert states["D3DRS_NORMALIZENORMALS"]
-    assert doc["exact"] is False and doc["in_scene_error"]["psnr"] > 30
+    assert doc["exact"] is False and doc["in_scene_error"]["linear"]["psnr"] > 30
+    assert doc["in_scene_error"]["display_referred"]["relative_l2"] < 0.2
     assert doc["opengl"]["glMaterial"]["GL_SHININESS"] <= 128
 
 
@@ -258,7 +261,8 @@ def test_cli_export_in_a_subprocess(tmp_path):
             capture_output=True, text=True, cwd=ROOT, check=False,
         )  # fmt: skip
         assert result.returncode == 0, result.stderr
-    assert "fixed function in three-lights: approx." in result.stdout
+    assert "d3d9   in three-lights: close: rel. L2" in result.stdout
+    assert "display-referred" in result.stdout
     assert (out_dir / "paint.blinn-phong.d3d9.json").exists()
     assert (out_dir / "paint.blinn-phong.gouraud.vert").exists()
     assert not (out_dir / "paint.phong.vert").exists()

@@ -14,13 +14,20 @@ import pytest
 from fitted_examples import FITTED, fitted
 
 from brdf import MODELS, InvalidParameterError
-from export.d3d9_equations import d3d9_lighting
+from export.d3d9_equations import d3d9_colours
+from export.fixed_function import draw
 from scenes import image_errors, model_bsdf_dict, render
 from scenes.raster.gl import OpenGLUnavailableError, gl_context
 from scenes.raster.lighting import d3d9_uniforms
 from scenes.raster.mach import mach_bands, measure_profile
 from scenes.raster.outputs import raster_records
-from scenes.raster.pipeline import RasterOptions, program_for, rasterize, vertex_colours
+from scenes.raster.pipeline import (
+    RasterOptions,
+    fixed_function_mesh,
+    program_for,
+    rasterize,
+    vertex_colours,
+)
 from scenes.scene_defs import get_scene
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -66,16 +73,44 @@ def test_d3d9_vertex_lighting_matches_numpy(kind, clamp):
     options = RasterOptions(shading="gouraud", lighting="d3d9")
     vertex, _ = program_for(None, None, options)
     uniforms = d3d9_uniforms(MATERIAL, lights, (0.05, 0.05, 0.1), clamp=clamp)
-    positions, normals, colours = vertex_colours("lowpoly-smooth", vertex, uniforms)
     camera = get_scene("lowpoly-smooth").camera.origin
-    expected = d3d9_lighting(
+    outputs = []
+    for varying in ("v_diffuse", "v_specular"):
+        positions, normals, colours = vertex_colours(
+            "lowpoly-smooth", vertex, uniforms, varying=varying
+        )
+        outputs.append(colours)
+    expected = d3d9_colours(
         positions, normals, camera, MATERIAL, lights, (0.05, 0.05, 0.1), clamp=clamp
     )
-    assert np.abs(colours - expected).max() <= 1e-5 * max(1.0, np.abs(expected).max())
-    lit = expected - (0.05 * 0.3 + 0.01)
+    for got, want in zip(outputs, expected, strict=True):
+        assert np.abs(got - want).max() <= 1e-5 * max(1.0, np.abs(want).max())
+    lit = expected[0] + expected[1] - (0.05 * 0.3 + 0.01)
     assert np.mean(lit.max(axis=1) > 0.05) > 0.1  # the light reaches part of the mesh
     if not clamp and kind == "all":
-        assert expected.max() > 1.0  # the unclamped case exercises values above 1
+        assert (expected[0] + expected[1]).max() > 1.0  # the unclamped case exceeds 1
+
+
+@pytest.mark.parametrize("scene", ["lowpoly-smooth", "three-lights"])
+@pytest.mark.parametrize("shading", ["gouraud", "flat"])
+def test_d3d9_raster_draws_as_the_fixed_function_reference(scene, shading):
+    """Defect 1: the diffuse and the specular colour are saturated per vertex, interpolated
+    separately and added per pixel (as D3D9 and Wine do), not added per vertex first."""
+    spec = get_scene(scene)
+    lights = [LIGHTS["point"], LIGHTS["spot"]]
+    bright = {**MATERIAL, "Specular": _c(9.0, 6.0, 3.0), "Power": 12.0}  # saturates
+    size = (64, 64)
+    reference = draw(
+        fixed_function_mesh(spec, shading), spec.camera, size, bright, lights, (0.05,) * 3,
+        shading=shading,
+    )  # fmt: skip
+    options = RasterOptions(size, shading=shading, lighting="d3d9")
+    image = rasterize(
+        scene, "lambert", FITTED["lambert"], options, d3d9=(bright, lights, (0.05,) * 3)
+    )
+    diff = np.abs(image.image - reference).max(axis=-1)
+    assert np.mean(diff <= 1.01 / 255) > 0.995  # a triangle edge may fall on a pixel centre
+    assert np.mean(reference.max(axis=-1) >= 1.0) > 0.005  # the sum saturates somewhere
 
 
 def test_d3d9_range_and_attenuation_take_effect():
@@ -84,8 +119,8 @@ def test_d3d9_range_and_attenuation_take_effect():
     vertex, _ = program_for(None, None, options)
     near = d3d9_uniforms(MATERIAL, [point], clamp=False)
     far = d3d9_uniforms(MATERIAL, [{**point, "Range": 1e6}], clamp=False)
-    _, _, a = vertex_colours("lowpoly-smooth", vertex, near)
-    _, _, b = vertex_colours("lowpoly-smooth", vertex, far)
+    _, _, a = vertex_colours("lowpoly-smooth", vertex, near, varying="v_diffuse")
+    _, _, b = vertex_colours("lowpoly-smooth", vertex, far, varying="v_diffuse")
     cut = np.any(a != b, axis=1)
     assert 0 < cut.sum() < len(cut)
 
