@@ -5,13 +5,14 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from brdf import InvalidParameterError
-from export import export_records
+from export import export_records, records_for_format, select_records
 from export.gltf_asset import uv_sphere
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -64,6 +65,41 @@ def test_gltf_export_refuses_other_models_naming_models_gltf(tmp_path):
         export_records([RECORD, record], "gltf", tmp_path)
     assert "\n" not in str(caught.value)
     assert not list(tmp_path.iterdir())  # refused before the first file
+
+
+def test_cli_gltf_export_of_a_mixed_params_file_writes_the_gltf_records(tmp_path):
+    """Defect 9: the gltf records are exported, the others named as skipped; --model takes
+    a comma list; a selection with no gltf record is one line, exit 2, nothing written."""
+    fit_keys = {"metric": "ngan", "loss": 0.0, "rmse": 0.0, "iterations": 1, "time_s": 0.1,
+                "status": "converged"}  # fmt: skip
+    phong = {"material": "gold", "model": "phong",
+             "params": {"kd": [0.1] * 3, "ks": [0.5] * 3, "exponent": 80.0}}  # fmt: skip
+    records = [RECORD, phong, CLEARCOAT_RECORD]
+    params = tmp_path / "params.json"
+    params.write_text(json.dumps([{**r, **fit_keys} for r in records]))
+    cli = Path(sys.executable).with_name("brdf-fit")
+
+    def export(out, *extra):
+        return subprocess.run(
+            [str(cli), "export", str(params), "--format", "gltf", "--out-dir", str(out), *extra],
+            capture_output=True, text=True, timeout=120, check=False,
+        )  # fmt: skip
+
+    done = export(tmp_path / "all")
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in (tmp_path / "all").iterdir()) == [
+        "gold.gltf.gltf", "red-car-paint.gltf-clearcoat.gltf"]  # fmt: skip
+    assert "skipped 1 record(s) the gltf export does not take" in done.stdout
+    assert "gold/phong" in done.stdout
+    chosen = export(tmp_path / "two", "--model", "gltf, phong")
+    assert chosen.returncode == 0 and "gold/phong" in chosen.stdout
+    assert [p.name for p in (tmp_path / "two").iterdir()] == ["gold.gltf.gltf"]
+    refused = export(tmp_path / "none", "--model", "phong")
+    assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1
+    assert "--models gltf,gltf-clearcoat" in refused.stderr
+    assert not (tmp_path / "none").exists() or not list((tmp_path / "none").iterdir())
+    assert len(select_records(records, model="gltf,gltf-clearcoat")) == 2
+    assert records_for_format(records, "glsl") == (records, [])
 
 
 def test_uv_sphere_is_closed_and_outward():
