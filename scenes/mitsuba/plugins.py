@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from brdf.errors import DataFormatError
+from brdf.errors import DataFormatError, InvalidParameterError
 from brdf.merl import MERL_SHAPE
 from brdf.registry import MODELS, get_model
 
@@ -79,6 +79,32 @@ def table_bsdf_dict(table) -> dict:
     clean = np.where(np.isnan(values) | (values < 0), 0.0, values).astype(np.float32)
     mi = load_mitsuba()
     return {"type": TABLE_PLUGIN, "values": mi.TensorXf(clean.reshape(-1, 3))}
+
+
+def property_value(model_name: str, name: str, value, colour: bool):
+    """A plugin parameter from Mitsuba's property: for an RGB parameter a number (every
+    channel, as Mitsuba's own plugins take it), three numbers or an ``rgb`` colour; for a
+    scalar one a number. `InvalidParameterError` naming the plugin and parameter otherwise
+    (Mitsuba reports it after "failed to instantiate")."""
+    plugin = plugin_name(model_name)
+    if isinstance(value, bool) or isinstance(value, str):
+        raise InvalidParameterError(f"{plugin}: {name} must be a number, got {value!r}")
+    if isinstance(value, int | float):
+        return [float(value)] * 3 if colour else float(value)
+    try:
+        values = [float(v) for v in value]
+    except (TypeError, ValueError):
+        kind = type(value).__name__
+        raise InvalidParameterError(
+            f"{plugin}: {name} must be {'a number or an RGB colour' if colour else 'a number'} "
+            f"(a constant: the plugin takes no texture), got a {kind}"
+        ) from None
+    if not colour or len(values) != 3:
+        raise InvalidParameterError(
+            f"{plugin}: {name} must be {'one or three numbers' if colour else 'a number'}, "
+            f"got {len(values)} numbers"
+        )
+    return values
 
 
 @dataclass(frozen=True)
@@ -179,10 +205,8 @@ def _plugin_classes():
             for p in self.model.parameters:
                 if p.name not in props:
                     raw[p.name] = self.model.default_params()[p.name]
-                elif p.colour:
-                    raw[p.name] = [float(v) for v in props[p.name]]
                 else:
-                    raw[p.name] = float(props[p.name])
+                    raw[p.name] = property_value(model_name, p.name, props[p.name], p.colour)
             checked = self.model.validate(raw)
             self.params = {
                 p.name: mi.Color3f(*(float(v) for v in checked[p.name]))

@@ -88,6 +88,27 @@ def test_plugin_matches_jax_model(mi, model_name):
 
 
 @pytest.mark.parametrize("model_name", list(MODELS))
+def test_plugin_takes_a_scalar_for_an_rgb_parameter(mi, model_name):
+    """Defect 8: as Mitsuba's own plugins, a float (or an ``rgb`` colour) wherever a colour is
+    expected; a wrong value is refused naming the plugin and the parameter."""
+    model = MODELS[model_name]
+    colours = [p.name for p in model.parameters if p.colour]
+    scalar = {**PARAMS[model_name], **{name: 0.5 for name in colours}}
+    rgb = {**PARAMS[model_name], **{name: {"type": "rgb", "value": [0.5] * 3} for name in colours}}
+    listed = model_bsdf_dict(model_name, {**PARAMS[model_name], **{n: [0.5] * 3 for n in colours}})
+    rng = np.random.default_rng(3)
+    camera, light = random_directions(rng, 256), random_directions(rng, 256)
+    expected, _, _ = plugin_eval(mi, mi.load_dict(listed), camera, light)
+    for params in (scalar, rgb):
+        bsdf = mi.load_dict({"type": plugin_name(model_name), **params})
+        np.testing.assert_array_equal(plugin_eval(mi, bsdf, camera, light)[0], expected)
+    for bad, message in (("x", "must be a number"), ({"type": "checkerboard"}, "no texture")):
+        with pytest.raises(Exception, match=message) as caught:
+            mi.load_dict({"type": plugin_name(model_name), colours[0]: bad})
+        assert plugin_name(model_name) in str(caught.value)
+
+
+@pytest.mark.parametrize("model_name", list(MODELS))
 def test_plugin_zero_below_horizon(mi, model_name):
     rng = np.random.default_rng(2)
     wi = random_directions(rng, 2000, upper=False)
