@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import operator
+import functools
 
 from brdf.errors import InvalidParameterError
 
@@ -18,7 +18,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "params.md, and print the Markdown table.",
     )
     parser.add_argument("data", nargs="*", metavar="DATA",
-                        help="MERL .binary file, samples .npz file or catalog material name")  # fmt: skip
+                        help="MERL .binary file, samples .npz file, catalog material name, a "
+                        "folder of .binary files, or a quoted pattern ('data/*.binary')")  # fmt: skip
     parser.add_argument("--catalog", action="store_true", help="fit every catalog material")
     parser.add_argument("--models", default=None, help=options.models_help())
     parser.add_argument("--out-dir", required=True, help="folder for the three tables")
@@ -34,6 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     scene.add_argument("--tolerance", default="0.1",
                        help="in-scene relative L2 (default 0.1) or PSNR (e.g. 35dB)")  # fmt: skip
     scene.add_argument("--channels", default="rgb", help="rgb, or auto (say if grey suffices)")
+    options.add_cluster_options(parser, fits=True)
     parser.set_defaults(func=run)
 
 
@@ -41,14 +43,22 @@ def run(args: argparse.Namespace) -> int:
     from brdf import DEFAULT_MODELS, check_output_dir, parse_model_list
     from scenes.catalog import CATALOG
     from scenes.specs import check_data_spec, check_scene
+    from studies.cluster.fits import data_specs
 
-    specs = list(args.data)
+    specs = data_specs(args.data)
     if args.catalog:
         specs += [name for name in CATALOG if name not in specs]
     if not specs:
         raise InvalidParameterError("no DATA given (name files or materials, or use --catalog)")
     if args.select and not args.scene:
         raise InvalidParameterError("--select needs --scene")
+    on_cluster = args.workers is not None or args.scheduler is not None
+    if args.scene and on_cluster:
+        raise InvalidParameterError(
+            "--scene fits run in this process (no --workers or --scheduler)"
+        )
+    if args.send_data and not on_cluster:
+        raise InvalidParameterError("--send-data needs --workers or --scheduler")
     if args.scene:
         check_scene(args.scene, usage=True)
     for spec in specs:  # every name and file checked before the first fit
@@ -65,49 +75,58 @@ def run(args: argparse.Namespace) -> int:
         from studies.selection import parse_tolerance
 
         parse_tolerance(args.tolerance)  # checked before any work
-    from fitting import enable_compilation_cache, params_markdown, write_tables
+    from fitting import params_markdown, write_tables
 
-    enable_compilation_cache()
-    datasets = _datasets(specs, args)
+    if not on_cluster:  # this process fits (on a cluster, the workers turn on their caches)
+        from studies.cluster.tasks import use_caches
+
+        use_caches(args.cache_dir)
     if args.scene:
-        results = _fit_for_scene(datasets, models, fit_options, args)
+        results = _fit_for_scene(_datasets(specs, args), models, fit_options, args)
     else:
-        results = _fit_all(datasets, models, fit_options, len(specs) * len(models), args.quiet)
-    write_tables(results, args.out_dir)
+        results = _fit_all(specs, models, fit_options, args)
+    write_tables(results, args.out_dir)  # once every fit has ended
     if not args.quiet:
         print(params_markdown(results), end="")
     return 0
 
 
 def _datasets(specs, args):
-    """(name, data, reference) per spec, each resolved once, one at a time: a scene fit
-    takes samples (and the reference, for --select), a plain fit a whole MERL table as it
-    is (`scenes.load_data`: no array of its cells' directions is formed)."""
-    from scenes.sources import load_data
+    """(name, samples, reference) per spec of a scene fit, each resolved once, one at a time
+    (the reference only for --select)."""
     from studies.scene_fit import load_with_reference
 
-    loading = dict(bin_position=args.bin_position, stride=args.stride, seed=args.seed)
     for spec in specs:
-        if args.scene:
-            yield load_with_reference(spec, with_reference=bool(args.select), **loading)
-        else:
-            yield (*load_data(spec, **loading), None)
+        yield load_with_reference(spec, with_reference=bool(args.select), **_loading(args))
 
 
-def _fit_all(datasets, models, fit_options, total: int, quiet: bool) -> list:
-    from fitting import fit_many
+def _loading(args) -> dict:
+    return dict(bin_position=args.bin_position, stride=args.stride, seed=args.seed)
 
-    bar = options.progress_bar(total, quiet=quiet, unit="fit")
+
+def _fit_all(specs, models, fit_options, args) -> list:
+    """Every model fitted to every data set: here, one data set after another, or as one
+    task per data set on --workers / --scheduler (the same records, in the same order)."""
+    from studies.cluster.fits import Loading, fit_many_distributed
+
+    bar = options.progress_bar(len(specs) * len(models), quiet=args.quiet, unit="fit")
 
     def progress(result) -> None:
         if bar is not None:
             bar.set_postfix_str(f"{result.material} / {result.model}", refresh=False)
             bar.update(1)
 
+    datasets = specs
+    if args.send_data:  # read here, one at a time, as the tasks take them
+        from scenes.sources import load_data
+
+        datasets = map(functools.partial(load_data, **_loading(args)), specs)
     try:
-        # (name, data) of each; map holds no data set while the next one is loaded
-        pairs = map(operator.itemgetter(0, 1), datasets)
-        return fit_many(pairs, models, fit_options, progress=progress)
+        with options.cluster(args) as client:
+            return fit_many_distributed(
+                datasets, models, fit_options, client=client, loading=Loading(**_loading(args)),
+                cache_dir=args.cache_dir, progress=progress,
+            )  # fmt: skip
     finally:
         if bar is not None:
             bar.close()

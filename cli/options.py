@@ -145,6 +145,33 @@ def render_settings(args: argparse.Namespace):
     return RenderSettings(args.spp, args.resolution, args.seed)
 
 
+def add_cluster_options(parser: argparse.ArgumentParser, *, fits: bool = False) -> None:
+    """Where the tasks run: --workers N (a local cluster) or --scheduler ADDRESS; for a
+    command that fits (`fits`), also the workers' --cache-dir and --send-data. Read back
+    with `cluster`."""
+    group = parser.add_argument_group("cluster (Dask.distributed; default: in this process)")
+    where = group.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=count("--workers", 1, 1024), default=None, metavar="N",
+                       help="start a local cluster of N worker processes, one thread each")  # fmt: skip
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="use a running Dask scheduler (e.g. tcp://host:8786)")  # fmt: skip
+    if fits:
+        group.add_argument("--cache-dir", default=None, metavar="DIR",
+                           help="compilation caches, the workers' too (default: each "
+                           "process's ~/.cache/brdf-fit)")  # fmt: skip
+        group.add_argument("--send-data", action="store_true",
+                           help="read the data here and send the arrays to the workers "
+                           "(default: each worker reads its files, measures its materials)")  # fmt: skip
+
+
+def cluster(args: argparse.Namespace):
+    """A context manager giving the `distributed.Client` of --workers / --scheduler, or None
+    (in this process, no Dask imported); it closes the cluster it started."""
+    from studies.cluster.tasks import open_client
+
+    return open_client(args.workers, args.scheduler)
+
+
 def progress_bar(total: int, *, quiet: bool, unit: str):
     """A tqdm bar on a terminal; None when quiet, for a single step, or when stderr is not a
     terminal (so nothing but the error line reaches a log)."""

@@ -1,5 +1,6 @@
 """The studies built on the engine and the Mitsuba side: the report, the scene-aware fits
-and model selection, the scene study, the speed/accuracy tradeoff, the benchmark, plots.
+and model selection, the scene study, the speed/accuracy tradeoff, the benchmark, plots;
+and, in `studies.cluster`, fits and measurements as tasks on Dask.distributed.
 
 Names are imported on first use (`brdf.lazy_names`: `fit_for_scene` from `studies.scene_fit`,
 ...), so that importing this package loads neither JAX nor Mitsuba.
@@ -36,4 +37,4 @@ _SOURCES: dict[str, tuple[str, ...]] = {
     "tradeoff_outputs": ("write_tradeoff",),
 }
 
-__getattr__, __dir__, __all__ = package_names(__name__, _SOURCES)
+__getattr__, __dir__, __all__ = package_names(__name__, _SOURCES, subpackages=("cluster",))

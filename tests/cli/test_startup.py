@@ -1,17 +1,18 @@
 """Commands that do no numerics answer at once: they import neither numpy, JAX, Mitsuba nor
 matplotlib, and neither does refusing a bad argument (timings live in `brdf-fit bench`;
-this checks the cause)."""
+this checks the cause). Dask is imported only with --workers or --scheduler."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from cli import COMMANDS
 
-HEAVY = ("jax", "mitsuba", "drjit", "matplotlib", "moderngl")
+HEAVY = ("jax", "mitsuba", "drjit", "matplotlib", "moderngl", "dask", "distributed")
 PROBE = """
 import sys
 from cli import main
@@ -78,6 +79,22 @@ def test_bad_argument_is_refused_before_anything_heavy(argv):
     code, heavy = imported_by(argv, ("numpy", *HEAVY))
     assert code == 2
     assert heavy == "-"
+
+
+def test_in_process_fit_and_synth_import_no_dask(tmp_path):
+    """Without --workers or --scheduler, a fit (and a measurement) runs with no Dask loaded."""
+    from brdf.samples import HEMISPHERE_PAIR_MEASURE, Samples, write_samples
+
+    directions = np.tile([[0.0, 0.6, 0.8]], (8, 1))
+    samples = Samples(directions, directions[:, [1, 0, 2]], np.full((8, 3), 0.2),
+                      np.full(8, HEMISPHERE_PAIR_MEASURE / 8), {"material": "grey"})  # fmt: skip
+    write_samples(samples, tmp_path / "grey.npz")
+    fit = ["fit", str(tmp_path / "grey.npz"), "--models", "lambert", "--quiet",
+           "--out-dir", str(tmp_path / "out")]  # fmt: skip
+    synth = ["synth", "white-diffuse", "--samples", "16", "--out", str(tmp_path / "w.npz")]
+    for argv in (fit, synth):
+        assert imported_by(argv, ("dask", "distributed")) == (0, "-")
+    assert (tmp_path / "out" / "params.json").exists() and (tmp_path / "w.npz").exists()
 
 
 def test_cli_bench_defaults_match_the_bench():

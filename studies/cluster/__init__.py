@@ -1,0 +1,32 @@
+"""Studies as tasks on Dask.distributed: many data sets fitted, many materials measured,
+one task per data set or material, on a `LocalCluster` or any scheduler, or in this process.
+
+- `tasks`: the client (`open_client`) and the map of a task function over items
+  (`iter_tasks`, `map_tasks`), with the faults, bounds and interrupts of a run; what a
+  study needs to run on a cluster (`report`, `bench`, `fit-svbrdf` reuse it).
+- `fits`: `fit_many_distributed`, the same records as `fitting.fit_many`, and `data_specs`
+  (folders and patterns of data files).
+- `measure`: `synthesize_many`, measurements written here as they arrive.
+
+Names load on first use (`brdf.lazy_names`); Dask is imported only when a client is opened.
+"""
+
+from __future__ import annotations
+
+from brdf.lazy_names import package_names
+
+_SOURCES: dict[str, tuple[str, ...]] = {
+    "fits": ("Loading", "data_specs", "fit_many_distributed"),
+    "measure": ("output_paths", "synthesize_many", "write_measurement"),
+    "tasks": (
+        "CONNECT_TIMEOUT_S",
+        "DEFAULT_RETRIES",
+        "ClusterError",
+        "iter_tasks",
+        "map_tasks",
+        "open_client",
+        "use_caches",
+    ),
+}
+
+__getattr__, __dir__, __all__ = package_names(__name__, _SOURCES)

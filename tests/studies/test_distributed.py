@@ -1,0 +1,186 @@
+"""Fits as tasks on a real Dask `LocalCluster` (worker processes, not a mock): the same
+records as in this process, a killed worker's task run again, bad data failing the run with
+its own error, Ctrl-C leaving no process behind, an unreachable scheduler refused."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import psutil
+import pytest
+
+from brdf import MODELS
+from brdf.errors import DataFormatError
+from brdf.samples import HEMISPHERE_PAIR_MEASURE, Samples, write_samples
+from cli import main
+from fitting import FitOptions, fit_many
+from studies.cluster import fit_many_distributed, open_client, use_caches
+from studies.cluster import tasks as cluster_tasks
+
+MODEL_NAMES = ("lambert", "blinn-phong")
+OPTIONS = FitOptions(solver="gauss-newton", restarts=0)  # quick to compile
+
+
+def blinn_phong_samples(name: str, exponent: float, n: int = 1500) -> Samples:
+    """A Blinn-Phong material at `n` scattered pairs, uniform over both hemispheres, the
+    same pairs for every material (so that each model compiles once)."""
+    rng = np.random.default_rng(0)
+    u = rng.random((2, n, 2))
+    cos_t, phi = u[..., 0], 2 * np.pi * u[..., 1]
+    sin_t = np.sqrt(1 - cos_t**2)
+    wi, wo = np.stack([sin_t * np.cos(phi), sin_t * np.sin(phi), cos_t], axis=-1)
+    params = {"kd": [0.3, 0.2, 0.1], "ks": [0.4, 0.4, 0.3], "exponent": exponent}
+    values = MODELS["blinn-phong"].evaluate(params, wi, wo)
+    weights = np.full(n, HEMISPHERE_PAIR_MEASURE / n)
+    return Samples(wi, wo, values, weights, {"material": name})
+
+
+def without_times(records) -> list[dict]:
+    """Records less their wall times (``*_s``), the part that differs between runs."""
+    return [{k: v for k, v in r.to_record().items() if not k.endswith("_s")} for r in records]
+
+
+@pytest.fixture(scope="module")
+def cache_dir(tmp_path_factory):
+    """The suite's private compilation cache (`tests/conftest.py`), given to the workers."""
+    return tmp_path_factory.getbasetemp() / "cache" / "brdf-fit"
+
+
+@pytest.fixture(scope="module")
+def client():
+    with open_client(workers=2) as client:
+        client.wait_for_workers(2, timeout=60)
+        yield client
+
+
+@pytest.fixture(scope="module")
+def datasets(tmp_path_factory):
+    """Six small data sets: three as (name, samples) arrays, three as .npz paths."""
+    folder = tmp_path_factory.mktemp("datasets")
+    items = []
+    for i, exponent in enumerate((20.0, 60.0, 150.0, 400.0, 35.0, 90.0)):
+        samples = blinn_phong_samples(f"bp-{exponent:g}", exponent)
+        if i % 2:
+            path = folder / f"bp-{exponent:g}.npz"
+            write_samples(samples, path)
+            items.append(str(path))
+        else:
+            items.append((samples.metadata["material"], samples))
+    return items
+
+
+@pytest.fixture(scope="module")
+def in_process(datasets, cache_dir):
+    """The in-process fits, compiled into the cache the workers then find warm."""
+    from scenes.sources import load_data
+
+    use_caches(cache_dir)
+    pairs = [item if isinstance(item, tuple) else load_data(item) for item in datasets]
+    return fit_many(pairs, MODEL_NAMES, OPTIONS)
+
+
+def test_fit_many_distributed_equals_in_process_and_survives_a_killed_worker(
+    client, cache_dir, datasets, in_process
+):
+    """Arrays and paths alike give the in-process records to the last digit, in the same
+    order; then, with one worker SIGKILLed while it runs a task, no record is lost or
+    duplicated (the scheduler runs that task again on the other worker)."""
+    got = fit_many_distributed(datasets, MODEL_NAMES, OPTIONS, client=client, cache_dir=cache_dir)
+    assert without_times(got) == without_times(in_process)
+
+    killed = []
+
+    def kill_a_busy_worker(result) -> None:
+        busy = [address for address, keys in client.processing().items() if keys]
+        if killed or not busy:
+            return
+        pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
+        os.kill(pid, signal.SIGKILL)
+        killed.append(pid)
+
+    again = fit_many_distributed(
+        datasets, MODEL_NAMES, OPTIONS, client=client, cache_dir=cache_dir,
+        progress=kill_a_busy_worker,
+    )  # fmt: skip
+    assert killed, "no worker was busy when the first result came back"
+    assert without_times(again) == without_times(in_process)
+
+
+def test_bad_data_fails_the_run_with_its_own_error(client, cache_dir, datasets, tmp_path):
+    broken = tmp_path / "broken.npz"
+    broken.write_bytes(b"PK\x03\x04 not a zip archive")
+    with pytest.raises(DataFormatError, match="broken.npz"):
+        fit_many_distributed([*datasets[:2], str(broken), *datasets[2:]], MODEL_NAMES,
+                             OPTIONS, client=client, cache_dir=cache_dir)  # fmt: skip
+    deadline = time.monotonic() + 10
+    while client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks)):
+        assert time.monotonic() < deadline, "tasks left on the scheduler after the failure"
+        time.sleep(0.1)
+
+
+def test_cli_fit_on_a_scheduler_writes_the_in_process_records(
+    client, datasets, in_process, tmp_path, capsys
+):
+    paths = [item for item in datasets if isinstance(item, str)]
+    out = tmp_path / "out"
+    code = main(["fit", *paths, "--models", ",".join(MODEL_NAMES), "--solver", "gauss-newton",
+                 "--restarts", "0", "--scheduler", client.scheduler.address,
+                 "--out-dir", str(out), "--quiet"])  # fmt: skip
+    assert code == 0, capsys.readouterr().err
+    records = json.loads((out / "params.json").read_text())
+    names = {Path(p).stem for p in paths}
+    expected = [r for r in without_times(in_process) if r["material"] in names]
+    assert [{k: v for k, v in r.items() if not k.endswith("_s")} for r in records] == expected
+
+
+def test_cli_unreachable_scheduler_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(cluster_tasks, "CONNECT_TIMEOUT_S", 1.0)
+    start = time.monotonic()
+    code = main(["fit", "gold", "--scheduler", "tcp://127.0.0.1:9", "--out-dir",
+                 str(tmp_path / "out")])  # fmt: skip
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert err.startswith("brdf-fit fit: error: --scheduler tcp://127.0.0.1:9: cannot reach")
+    assert time.monotonic() - start < 10
+    assert not (tmp_path / "out").exists()
+
+
+def busy(process: psutil.Process) -> bool:
+    """Whether a worker process has run for longer than starting takes (its task imports
+    JAX and Mitsuba)."""
+    try:
+        return sum(process.cpu_times()[:2]) > 2.0
+    except psutil.NoSuchProcess:
+        return False
+
+
+def test_cli_interrupt_cancels_and_leaves_no_process(tmp_path):
+    """SIGINT to `brdf-fit fit --workers 1` mid-run: exit 130, no tables, and none of the
+    processes it started (workers, their helpers) outlives it."""
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "cli", "fit", "--catalog", "--models", "lambert",
+               "--stride", "6", "--workers", "1", "--out-dir", str(out)]  # fmt: skip
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
+    parent = psutil.Process(process.pid)
+    started: dict[int, psutil.Process] = {}
+    deadline = time.monotonic() + 60
+    while not any(busy(p) for p in started.values()):  # a worker in its first task
+        assert time.monotonic() < deadline and process.poll() is None, "no task started"
+        started.update({p.pid: p for p in parent.children(recursive=True)})
+        time.sleep(0.2)
+    started.update({p.pid: p for p in parent.children(recursive=True)})
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 130, err
+    assert err.strip().splitlines() == ["brdf-fit fit: interrupted"]
+    assert not (out / "params.json").exists()
+    gone, alive = psutil.wait_procs(list(started.values()), timeout=10)
+    assert not alive, f"left running: {[p.pid for p in alive]}"
