@@ -15,11 +15,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "synth",
         help="measure a material into a MERL .binary table or an .npz samples file",
-        description="Measure MATERIAL (a catalog name, see `brdf-fit materials`, or a Mitsuba "
-        "BSDF dict as JSON text or a .json file) with the virtual gonioreflectometer.",
+        description="Measure each MATERIAL (a catalog name, see `brdf-fit materials`, or a "
+        "Mitsuba BSDF dict as JSON text or a .json file) with the virtual gonioreflectometer: "
+        "one into --out, many into --out-dir, here or as tasks on --workers / --scheduler.",
     )
-    parser.add_argument("material", metavar="MATERIAL")
-    parser.add_argument("--out", required=True, type=Path, help="output FILE.binary or FILE.npz")
+    parser.add_argument("materials", nargs="*", metavar="MATERIAL")
+    parser.add_argument("--catalog", action="store_true", help="measure every catalog material")
+    out = parser.add_mutually_exclusive_group(required=True)
+    out.add_argument("--out", type=Path, help="output FILE.binary or FILE.npz (one material)")
+    out.add_argument("--out-dir", type=Path, metavar="DIR",
+                     help="write DIR/<material>.binary (.npz with --samples) per material")  # fmt: skip
     parser.add_argument(
         "--noise",
         type=options.finite("--noise"),
@@ -58,41 +63,54 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="uniform",
         help="scattered-pair strategy with --samples (default uniform)",
     )
-    parser.add_argument("--force", action="store_true", help="replace an existing output file")
+    parser.add_argument("--force", action="store_true", help="replace existing output files")
+    options.add_cluster_options(parser)
     parser.set_defaults(func=run)  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
-    from brdf.outputs import check_output_dir
+    from brdf.outputs import check_output_dir, prepare_output_dir
+    from scenes.catalog import CATALOG
     from scenes.specs import check_material
+    from studies.cluster.measure import output_paths, synthesize_many
 
-    suffix = args.out.suffix.lower()
+    materials = list(args.materials)
+    if args.catalog:
+        materials += [name for name in CATALOG if name not in materials]
+    if not materials:
+        raise InvalidParameterError("no MATERIAL given (name materials, or use --catalog)")
+    if args.out is not None and len(materials) > 1:
+        raise InvalidParameterError(
+            f"--out names one file for {len(materials)} materials (use --out-dir DIR)"
+        )
+    suffix = ".npz" if args.samples else ".binary"
+    paths = [args.out] if args.out is not None else output_paths(materials, args.out_dir, suffix)
+    for path in paths:
+        _check_output(path, args)
+    check_output_dir(args.out.parent if args.out is not None else args.out_dir)
+    for material in materials:
+        check_material(material)  # before numpy, JAX and Mitsuba load
+    if args.out_dir is not None:
+        prepare_output_dir(args.out_dir)
+    measurement = dict(
+        n_samples=args.samples, strategy=args.strategy, bin_position=args.bin_position,
+        noise=args.noise, missing_fraction=args.missing, clamp=args.clamp, seed=args.seed,
+    )  # fmt: skip
+    with options.cluster(args) as client:
+        written = synthesize_many(materials, paths, measurement, client=client, force=args.force)
+        for path, name in written:
+            print(f"wrote {path} ({name})", flush=True)
+    return 0
+
+
+def _check_output(path: Path, args: argparse.Namespace) -> None:
+    """An output file's name, and that it may be written, before any work."""
+    suffix = path.suffix.lower()
     if suffix not in (".binary", ".npz"):
-        raise InvalidParameterError(f"--out {args.out}: expected a .binary or .npz file name")
+        raise InvalidParameterError(f"--out {path}: expected a .binary or .npz file name")
     if args.samples is not None and suffix == ".binary":
         raise InvalidParameterError("--samples: scattered samples need an .npz output")
-    if args.out.exists() and not args.force:
-        raise OutputError(f"{args.out}: already exists (use --force to replace it)")
-    if not args.out.parent.is_dir():
-        raise OutputError(f"{args.out}: directory {args.out.parent} does not exist")
-    check_output_dir(args.out.parent)  # writable, not under /proc
-    check_material(args.material)  # before numpy, JAX and Mitsuba load
-    from brdf.merl import MERLTable, write_merl
-    from brdf.samples import write_samples
-    from scenes.sources import synthesize
-
-    data = synthesize(
-        args.material, n_samples=args.samples, strategy=args.strategy,
-        bin_position=args.bin_position, noise=args.noise, missing_fraction=args.missing,
-        clamp=args.clamp, seed=args.seed,
-    )  # fmt: skip
-    if isinstance(data, MERLTable):
-        if suffix == ".binary":
-            write_merl(data, args.out, force=args.force)
-        else:
-            write_samples(data.to_samples(bin_position=args.bin_position), args.out,
-                          force=args.force)  # fmt: skip
-    else:
-        write_samples(data, args.out, force=args.force)
-    print(f"wrote {args.out} ({data.metadata['material']})")
-    return 0
+    if path.exists() and not args.force:
+        raise OutputError(f"{path}: already exists (use --force to replace it)")
+    if args.out is not None and not path.parent.is_dir():
+        raise OutputError(f"{path}: directory {path.parent} does not exist")

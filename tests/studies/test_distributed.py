@@ -1,6 +1,7 @@
-"""Fits as tasks on a real Dask `LocalCluster` (worker processes, not a mock): the same
-records as in this process, a killed worker's task run again, bad data failing the run with
-its own error, Ctrl-C leaving no process behind, an unreachable scheduler refused."""
+"""Fits and measurements as tasks on a real Dask `LocalCluster` (worker processes, not a
+mock): the same records and files as in this process, a killed worker's task run again, bad
+data failing the run with its own error, Ctrl-C leaving no process behind, an unreachable
+scheduler refused."""
 
 from __future__ import annotations
 
@@ -17,11 +18,11 @@ import psutil
 import pytest
 
 from brdf import MODELS
-from brdf.errors import DataFormatError
+from brdf.errors import DataFormatError, InvalidParameterError
 from brdf.samples import HEMISPHERE_PAIR_MEASURE, Samples, write_samples
 from cli import main
 from fitting import FitOptions, fit_many
-from studies.cluster import fit_many_distributed, open_client, use_caches
+from studies.cluster import data_specs, fit_many_distributed, open_client, use_caches
 from studies.cluster import tasks as cluster_tasks
 
 MODEL_NAMES = ("lambert", "blinn-phong")
@@ -138,6 +139,37 @@ def test_cli_fit_on_a_scheduler_writes_the_in_process_records(
     names = {Path(p).stem for p in paths}
     expected = [r for r in without_times(in_process) if r["material"] in names]
     assert [{k: v for k, v in r.items() if not k.endswith("_s")} for r in records] == expected
+
+
+def test_cli_synth_many_on_a_scheduler_writes_the_in_process_files(client, tmp_path, capsys):
+    """Materials measured on the workers come back as arrays and are written here, byte for
+    byte as an in-process run writes them."""
+    args = ["synth", "white-diffuse", "gold", "--samples", "64", "--seed", "4"]
+    assert main([*args, "--out-dir", str(tmp_path / "here")]) == 0
+    assert main([*args, "--out-dir", str(tmp_path / "there"),
+                 "--scheduler", client.scheduler.address]) == 0  # fmt: skip
+    printed = capsys.readouterr().out.splitlines()
+    assert sorted(printed[2:]) == sorted(line.replace("here", "there") for line in printed[:2])
+    for name in ("white-diffuse.npz", "gold.npz"):
+        assert (tmp_path / "there" / name).read_bytes() == (tmp_path / "here" / name).read_bytes()
+    assert main([*args, "--out", str(tmp_path / "one.npz")]) == 2
+    assert "use --out-dir" in capsys.readouterr().err
+
+
+def test_data_specs_expand_folders_and_patterns(tmp_path):
+    for name in ("b.binary", "a.binary", "a.binary.json", "c.npz"):
+        (tmp_path / name).write_bytes(b"")
+    (tmp_path / "empty").mkdir()
+    a, b, c = (str(tmp_path / n) for n in ("a.binary", "b.binary", "c.npz"))
+    assert data_specs([str(tmp_path), "gold"]) == [a, b, "gold"]
+    assert data_specs([str(tmp_path / "*.npz"), str(tmp_path / "[ab].binary")]) == [c, a, b]
+    assert data_specs(['{"type": "diffuse", "reflectance": [0.5]}']) == [
+        '{"type": "diffuse", "reflectance": [0.5]}'
+    ]
+    with pytest.raises(InvalidParameterError, match="no file matches"):
+        data_specs([str(tmp_path / "*.exr")])
+    with pytest.raises(InvalidParameterError, match="no .binary file"):
+        data_specs([str(tmp_path / "empty")])
 
 
 def test_cli_unreachable_scheduler_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
