@@ -140,6 +140,43 @@ def open_input(
         os.close(fd)
 
 
+@contextlib.contextmanager
+def captured_native_output() -> Iterator[list[str]]:
+    """Inside the block, what native code writes to file descriptors 1 and 2 (OpenEXR's C++
+    library prints read errors and warnings there) goes to a temporary file instead of the
+    terminal; the yielded list holds those lines once the block ends, for the one error line
+    to quote."""
+    import sys
+    import tempfile
+
+    lines: list[str] = []
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        saved = [os.dup(1), os.dup(2)]
+    except (OSError, ValueError, AttributeError):  # no usable descriptors: nothing to capture
+        yield lines
+        return
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 1)
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            for fd, copy in zip((1, 2), saved, strict=True):
+                os.dup2(copy, fd)
+                os.close(copy)
+            sink.seek(0)
+            text = sink.read(65536).decode("utf-8", errors="replace")
+            lines.extend(line.strip() for line in text.splitlines() if line.strip())
+
+
+def native_reason(lines: list[str], exc: BaseException) -> str:
+    """The line of `captured_native_output` that names the error (else the exception's)."""
+    errors = [line for line in lines if "ERR" in line or "rror" in line]
+    return (errors or lines or [str(exc)])[0][:300]
+
+
 def read_input_bytes(
     path: str | os.PathLike, *, max_bytes: int, error: type[BRDFError] = DataFormatError
 ) -> bytes:

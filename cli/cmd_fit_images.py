@@ -97,6 +97,10 @@ def run(args: argparse.Namespace) -> int:
         white = _pairs([args.white_reference], args.scene or pairs[0][1])[0]
     for _, scene in [*pairs, *([white] if white else [])]:
         check_scene(scene)
+    from scenes.photo.headers import check_image_file
+
+    for image, _ in [*pairs, *([white] if white else [])]:
+        check_image_file(image)  # what the header declares, before anything is decoded
     from brdf.outputs import prepare_output_dir, write_image_png  # after the cheap checks
     from fitting import enable_compilation_cache, params_markdown, write_tables
     from scenes.photo.diff_render import RenderFitSettings

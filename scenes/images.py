@@ -49,16 +49,22 @@ def read_exr(path: str | os.PathLike) -> np.ndarray:
     """Read an RGB OpenEXR file as (H, W, 3) float32; `DataFormatError` when unreadable."""
     import OpenEXR
 
+    from brdf.inputs import captured_native_output, native_reason
+
     try:
-        with OpenEXR.File(str(path)) as exr:
+        with captured_native_output() as printed, OpenEXR.File(str(path)) as exr:
             channels = exr.channels()
-            if "RGB" in channels:
-                pixels = channels["RGB"].pixels
+            if "RGB" in channels or "RGBA" in channels:
+                pixels = channels["RGB" if "RGB" in channels else "RGBA"].pixels[..., :3]
             else:
                 pixels = np.stack([channels[c].pixels for c in "RGB"], axis=-1)
-    except (OSError, RuntimeError, KeyError, ValueError) as exc:
-        raise DataFormatError(f"{path}: not a readable RGB OpenEXR image ({exc})") from exc
-    return np.asarray(pixels, dtype=np.float32)
+            pixels = np.asarray(pixels, dtype=np.float32)
+    except (OSError, RuntimeError, KeyError, ValueError, TypeError, IndexError) as exc:
+        why = native_reason(printed, exc)
+        raise DataFormatError(f"{path}: not a readable RGB OpenEXR image ({why})") from None
+    if pixels.ndim != 3 or pixels.shape[2] != 3:
+        raise DataFormatError(f"{path}: not an RGB OpenEXR image (shape {pixels.shape})")
+    return pixels
 
 
 def tone_map(image: np.ndarray, *, exposure: float = 0.0) -> np.ndarray:

@@ -41,6 +41,7 @@ from scenes.photo.pixels import (
     photo_samples,
     predicted_lambert,
     reason_counts,
+    scene_film,
     trace_view,
 )
 
@@ -139,7 +140,8 @@ class ImageFit:
 
 
 def _view(image, scene, settings: ImageFitSettings, mode: str) -> PhotoView:
-    photo = read_photograph(image, saturation=settings.saturation)
+    # the image's declared size is checked against the scene's film before it is decoded
+    photo = read_photograph(image, saturation=settings.saturation, film=scene_film(scene))
     label = os.fspath(scene)
     view = trace_view(label, photo.size, object_id=settings.object_id)
     return PhotoView(photo, label, view, classify(view, photo, mode=mode))

@@ -28,9 +28,9 @@ import numpy as np
 
 from brdf.errors import DataFormatError, InvalidParameterError
 
+from .headers import LINEAR_SUFFIXES, PIL_FORMATS, check_image_file
+
 ENCODINGS = ("linear", "srgb")
-LINEAR_SUFFIXES = (".exr",)
-SRGB_SUFFIXES = (".png", ".jpg", ".jpeg")
 PLATEAU_PIXELS = 16
 """A linear image whose maximum is held by at least this many pixels is clipped there."""
 MAX_SATURATED_FRACTION = 0.25
@@ -84,20 +84,23 @@ def srgb_to_linear(code: np.ndarray) -> np.ndarray:
 
 
 def _read_srgb(path: Path) -> np.ndarray:
+    """Linear RGB of a PNG/JPEG whose header `check_image_file` accepted (one float64 image
+    allocated: codes are decoded through a table of the sRGB curve)."""
     from PIL import Image, UnidentifiedImageError
 
     try:
-        with Image.open(path) as image:
+        with Image.open(path, formats=PIL_FORMATS) as image:
             image.load()
-            mode = image.mode
-            if mode in ("I;16", "I;16B", "I;16L", "I"):
-                codes = np.asarray(image, dtype=np.float64) / 65535.0
-                codes = np.repeat(codes[..., None], 3, axis=2)
-            else:
-                codes = np.asarray(image.convert("RGB"), dtype=np.float64) / 255.0
-    except (OSError, UnidentifiedImageError, ValueError) as exc:
+            if image.mode in ("I;16", "I;16B", "I;16L", "I"):
+                codes = np.clip(np.asarray(image), 0, 65535).astype(np.uint16)
+                linear = srgb_to_linear(np.arange(65536) / 65535.0)[codes]
+                return np.repeat(linear[..., None], 3, axis=2)
+            codes = np.asarray(image.convert("RGB"), dtype=np.uint8)
+    except Image.DecompressionBombError as exc:
+        raise DataFormatError(f"{path}: declares too many pixels to decode ({exc})") from None
+    except (OSError, UnidentifiedImageError, ValueError, SyntaxError, EOFError) as exc:
         raise DataFormatError(f"{path}: not a readable PNG/JPEG image ({exc})") from None
-    return srgb_to_linear(np.clip(codes, 0.0, 1.0))
+    return srgb_to_linear(np.arange(256) / 255.0)[codes]
 
 
 def _plateau_level(pixels: np.ndarray) -> float | None:
@@ -119,10 +122,16 @@ def _check_values(pixels: np.ndarray, source: str) -> None:
 
 
 def read_photograph(
-    image: str | os.PathLike | np.ndarray, *, saturation: float | None = None
+    image: str | os.PathLike | np.ndarray,
+    *,
+    saturation: float | None = None,
+    film: tuple[int, int] | None = None,
 ) -> Photograph:
     """Read and check an image (see the module docstring); `saturation` overrides the clip
-    level (linear units, > 0). `DataFormatError` (one line) on unreadable or unusable data."""
+    level (linear units, > 0); `film` (width, height), when given, is the size the image must
+    have. A file's declared size is checked against the bounds of `scenes.photo.headers` and
+    the film before it is decoded. `DataFormatError` (one line) on unreadable or unusable
+    data."""
     if saturation is not None and not (math.isfinite(saturation) and saturation > 0):
         raise InvalidParameterError(f"saturation must be a finite number > 0, got {saturation}")
     if isinstance(image, np.ndarray):
@@ -134,20 +143,15 @@ def read_photograph(
     else:
         path = Path(image)
         source = str(path)
-        if not path.is_file():
-            raise DataFormatError(f"{path}: no such image file")
-        suffix = path.suffix.lower()
-        if suffix in LINEAR_SUFFIXES:
+        header = check_image_file(path, film)
+        if path.suffix.lower() in LINEAR_SUFFIXES:
             from ..images import read_exr
 
             pixels, encoding = np.asarray(read_exr(path), dtype=np.float64), "linear"
-        elif suffix in SRGB_SUFFIXES:
-            pixels, encoding = _read_srgb(path), "srgb"
         else:
-            raise DataFormatError(
-                f"{path}: unknown image type {suffix or '(none)'} (use .exr for linear RGB, "
-                ".png or .jpg for sRGB)"
-            )
+            pixels, encoding = _read_srgb(path), "srgb"
+        if pixels.shape[:2] != (header.height, header.width):
+            raise DataFormatError(f"{path}: decoded {pixels.shape[:2]} pixels, not the header's")
     _check_values(pixels, source)
     if saturation is None:
         saturation = 1.0 if encoding == "srgb" else _plateau_level(pixels)

@@ -101,6 +101,17 @@ class ViewGeometry:
         return all(self.delta)
 
 
+def scene_film(scene: str | os.PathLike) -> tuple[int, int] | None:
+    """The (width, height) an image of `scene` must have: None for a built-in scene (any
+    size, the film follows the image), a Mitsuba .xml file's own film otherwise."""
+    from ..scene_defs import SCENES
+
+    if os.fspath(scene) in SCENES:
+        return None
+    loaded, _ = load_scene(load_mitsuba(), scene, (1, 1))
+    return tuple(int(v) for v in loaded.sensors()[0].film().crop_size())
+
+
 def load_view_scene(scene: str | os.PathLike, film: tuple[int, int]):
     """(Mitsuba scene, label) of a built-in scene at `film` (width, height), or of a Mitsuba
     .xml file, whose own film must be `film` (`DataFormatError` otherwise)."""
@@ -299,6 +310,7 @@ __all__ = [
     "classify",
     "load_view_scene",
     "mask_image",
+    "scene_film",
     "photo_samples",
     "predicted_lambert",
     "reason_counts",

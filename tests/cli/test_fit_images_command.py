@@ -6,6 +6,7 @@ import re
 
 import numpy as np
 import pytest
+from image_files import declared_png
 from scene_files import point_light_xml
 
 from cli import main
@@ -113,6 +114,37 @@ def test_cli_fit_images_bad_input_exit_2(files, tmp_path, capsys, image, extra, 
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and problem in err, err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("width,problem", [(12000, "8192 on a side"), (20000, "too many pixels")])
+def test_cli_fit_images_refuses_a_huge_declared_image_at_once(tmp_path, width, problem):
+    """Defects 10 and 11: a PNG declaring 12000 x 12000 (or a 20000 x 20000 decompression
+    bomb) is one line and exit 2 in a fraction of a second, without decoding it (it took 66 s
+    and 18 GB)."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    image = tmp_path / "big.png"
+    image.write_bytes(declared_png(width, width))
+    cli = Path(sys.executable).with_name("brdf-fit")
+    argv = [str(cli), "fit-images", str(image), "--scene", "grazing", "--models", "lambert",
+            "--out-dir", str(tmp_path / "out")]  # fmt: skip
+    probe = (  # a fresh parent, so that its children's peak memory is this command's only
+        "import json, resource, subprocess, sys, time\n"
+        "start = time.perf_counter()\n"
+        "done = subprocess.run(json.loads(sys.argv[1]), capture_output=True, text=True)\n"
+        "print(json.dumps([done.returncode, done.stderr, time.perf_counter() - start,\n"
+        "                  resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss]))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", probe, json.dumps(argv)], capture_output=True,
+                         text=True, timeout=120, check=True)  # fmt: skip
+    code, stderr, seconds, peak_kb = json.loads(out.stdout)
+    assert code == 2 and len(stderr.strip().splitlines()) == 1, stderr
+    assert problem in stderr and not (tmp_path / "out").exists()
+    assert seconds < 10  # about 0.3 s on the 2-core machine
+    assert peak_kb < 300_000  # about 20 MB
 
 
 def test_cli_fit_images_needs_a_scene(files, tmp_path, capsys):

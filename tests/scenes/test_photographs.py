@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from image_files import declared_png, exr_bytes, with_data_window
 from scene_files import point_light_xml
 
 from brdf import DataFormatError, InvalidParameterError, get_model
@@ -82,6 +83,36 @@ def test_read_photograph_refuses_unknown_type(tmp_path):
     (tmp_path / "x.tif").write_bytes(b"II*\0")
     with pytest.raises(DataFormatError, match="unknown image type"):
         read_photograph(tmp_path / "x.tif")
+
+
+@pytest.mark.parametrize(
+    "name,data,problem",
+    [
+        ("big.png", declared_png(12000, 12000), "more than 8192 on a side"),
+        ("bomb.png", declared_png(20000, 20000), "too many pixels to decode"),
+        ("wide.png", declared_png(8192, 4000), "more than the 16777216 allowed"),
+        ("big.exr", with_data_window(exr_bytes(np.ones((4, 5, 3))), 9000, 10), "on a side"),
+        ("many.exr", with_data_window(exr_bytes(np.ones((4, 5, 3))), 4096, 4097), "allowed"),
+        ("film.png", declared_png(40, 30, rows=30), "the film of the scene is 32x32"),
+        ("film.exr", exr_bytes(np.ones((30, 40, 3))), "the film of the scene is 32x32"),
+    ],
+)
+def test_declared_size_is_refused_before_decoding(tmp_path, monkeypatch, name, data, problem):
+    """Defects 10 and 11: the header's size is checked against the bounds and the scene's
+    film before any pixel is decoded (a 0.5 MB PNG may declare 12000 x 12000 pixels)."""
+    from scenes import images
+    from scenes.photo import photographs
+
+    def never(path):
+        raise AssertionError(f"{path} was decoded")
+
+    monkeypatch.setattr(photographs, "_read_srgb", never)
+    monkeypatch.setattr(images, "read_exr", never)
+    path = tmp_path / name
+    path.write_bytes(data)
+    with pytest.raises(DataFormatError, match=problem) as caught:
+        read_photograph(path, film=SIZE)
+    assert "\n" not in str(caught.value)
 
 
 def test_linear_plateau_is_saturation():
