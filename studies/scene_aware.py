@@ -15,7 +15,7 @@ from fitting import FitOptions, fit
 from scenes import CATALOG, SCENES, RenderSettings, load_reflectance, load_usage, resolve_reference
 
 from .scene_fit import USAGE_FLOOR, fit_errors, fit_for_scene, render_bsdf, scene_data
-from .selection import DEFAULT_TOLERANCE, model_costs, parse_tolerance, select_model
+from .selection import DEFAULT_TOLERANCE, parse_tolerance, select_model
 
 STUDY_SCENES = ("three-lights", "grazing")
 DEFAULT_STUDY_SETTINGS = RenderSettings(8, (64, 64), 0)
@@ -173,7 +173,6 @@ def _summary(rows: Sequence[StudyRow], scenes: Sequence[str]) -> dict:
 def _selections(materials, scenes, usages, options, stride, settings, tolerance, floor,
                 weighting, progress) -> dict[str, dict[str, str]]:  # fmt: skip
     selections: dict[str, dict[str, str]] = {}
-    costs = model_costs() if materials else {}
     for material in materials:
         _, samples = load_reflectance(material, stride=stride, seed=settings.seed)
         reference = resolve_reference(material)
@@ -181,7 +180,7 @@ def _selections(materials, scenes, usages, options, stride, settings, tolerance,
             if progress:
                 progress(f"select {material} / {scene}")
             data = scene_data(material, samples, usages[scene], floor=floor, weighting=weighting)
-            sel = select_model(data, reference, tolerance, options, settings=settings, costs=costs)
+            sel = select_model(data, reference, tolerance, options, settings=settings)
             selections.setdefault(material, {})[scene] = sel.chosen + (
                 "" if sel.met else " (not met)"
             )

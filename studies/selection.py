@@ -1,12 +1,13 @@
 """Model selection
 ---------------
-Models are tried cheapest first, in the registry order lambert < phong < blinn-phong <
-torrance-sparrow; each one's cost is measured (`model_costs`: seconds per `eval` sample,
-jitted, best of a few runs) and shown, but the order is the fixed one, so a choice does not
-depend on timing noise. Each model is fitted for the scene, the reference material and the
-fit are rendered in the scene with the same seed, spp and resolution, and the first model
-whose image error meets the tolerance (PSNR >= T dB, or relative L2 <= T) is chosen; the
-reason every cheaper model was rejected is recorded. If none meets it, the model with the
+Models are tried cheapest first by what they cost where the material is drawn: the
+instructions of the exported shader's ``brdf()`` (`studies.shader_cost.SHADER_INSTRUCTIONS`,
+measured once and stated there: lambert 37 < blinn-phong 72 < phong 82 < torrance-sparrow 83
+< ggx 92 < gltf 101 < ggx-two-lobe 133 < gltf-clearcoat 154), ties in registry order, so a
+choice never depends on timing noise. Each model is fitted for the scene, the reference
+material and the fit are rendered in the scene with the same seed, spp and resolution, and
+the first model whose image error meets the tolerance (PSNR >= T dB, or relative L2 <= T) is
+chosen; the reason every cheaper model was rejected is recorded. If none meets it, the model with the
 lowest error is returned with ``met = False``.
 
 The default tolerance is a relative L2 of 0.1 (`DEFAULT_TOLERANCE`). A PSNR tolerance is
@@ -48,6 +49,7 @@ from .scene_fit import (
     render_scene_name,
     with_grey_values,
 )
+from .shader_cost import SHADER_INSTRUCTIONS
 
 DEFAULT_TOLERANCE = "0.1"
 """Default in-scene tolerance: relative L2 <= 0.1 (see the module docstring for why not PSNR)."""
@@ -107,8 +109,9 @@ def parse_tolerance(text: str | float | Tolerance) -> Tolerance:
 def model_costs(
     models: Sequence | None = None, *, n: int = 1 << 16, repeats: int = 5, seed: int = 0
 ) -> dict[str, float]:
-    """Measured evaluation cost of each model: seconds per (wi, wo) sample of its jitted
-    `eval` at its default parameters, best of `repeats` runs on `n` random pairs (float32)."""
+    """Measured evaluation cost of each model in the fitting engine: seconds per (wi, wo)
+    sample of its jitted `eval` at its default parameters, best of `repeats` runs on `n`
+    random pairs (float32). Not what selection orders by (`studies.shader_cost` is)."""
     import jax
     import jax.numpy as jnp
 
@@ -138,7 +141,8 @@ class Candidate:
     """One model tried by `select_model`: its cost, scene-aware fit, in-scene errors, verdict."""
 
     model: str
-    cost_s_per_sample: float
+    cost: float
+    """The stated cost (`studies.shader_cost`: SPIR-V instructions of the exported brdf())."""
     fit: FitResult
     errors: Mapping[str, float] | None
     accepted: bool
@@ -184,9 +188,7 @@ class Selection:
         ]
         for c in self.candidates:
             verdict = "accepted" if c.accepted else "rejected"
-            out.append(
-                f"  {c.model:<17} cost {c.cost_s_per_sample * 1e9:7.2f} ns/sample  {verdict}: {c.reason}"
-            )
+            out.append(f"  {c.model:<17} cost {c.cost:4g} instructions  {verdict}: {c.reason}")
         for m in self.untried:
             out.append(f"  {m:<17} not tried (a cheaper model met the tolerance)")
         if self.met:
@@ -207,7 +209,7 @@ class Selection:
             "candidates": [
                 {
                     "model": c.model,
-                    "cost_ns_per_sample": c.cost_s_per_sample * 1e9,
+                    "cost_instructions": c.cost,
                     "accepted": c.accepted,
                     "reason": c.reason,
                     "psnr": None if c.errors is None else json_number(c.errors["psnr"]),
@@ -254,7 +256,8 @@ def select_model(
     data: the material's samples with the scene's usage and weights (`scene_data`).
     reference: what the fits are rendered against. tolerance: ``"35dB"``, ``0.05`` or a
     `Tolerance`. options: the fit options of every candidate. models: the candidates
-    (default: the registry), tried in registry order. channels: "rgb" or "auto" (see the
+    (default: the registry's defaults), tried cheapest first by `costs` (default: the stated
+    `SHADER_INSTRUCTIONS`), ties in registry order. channels: "rgb" or "auto" (see the
     module docstring). scene: the built-in scene to render (default: the usage's scene).
     """
     tol = parse_tolerance(tolerance)
@@ -262,10 +265,9 @@ def select_model(
         raise InvalidParameterError(
             f"channels must be one of {', '.join(CHANNEL_MODES)}, got {channels!r}"
         )
-    wanted = {get_model(m).name for m in (models or DEFAULT_MODELS)}
-    order = [name for name in MODELS if name in wanted]
+    costs = dict(costs) if costs is not None else dict(SHADER_INSTRUCTIONS)
+    order = candidate_order(models or DEFAULT_MODELS, costs)
     scene_name = render_scene_name(data.usage, scene)
-    costs = dict(costs) if costs is not None else model_costs(order)
     if reference_image is None:
         reference_image = render_bsdf(scene_name, reference.bsdf, settings)
 
@@ -290,6 +292,13 @@ def select_model(
         reference.material, data.usage.scene, tol, chosen.model, met, tuple(candidates),
         decision, settings, final_fit, untried,
     )  # fmt: skip
+
+
+def candidate_order(models: Sequence, costs: Mapping[str, float] = SHADER_INSTRUCTIONS) -> list:
+    """Registry names of `models`, cheapest first by `costs`, ties in registry order."""
+    wanted = {get_model(m).name for m in models}
+    registry = list(MODELS)
+    return sorted(wanted, key=lambda name: (costs.get(name, math.inf), registry.index(name)))
 
 
 def _try_models(order, data, costs, tol, scene_fit, rate) -> list[Candidate]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from brdf import DEFAULT_MODELS
+from brdf import MODELS
 from brdf.errors import InvalidParameterError
 from fitting import FitOptions
 from scenes import RenderSettings, resolve_reference
@@ -13,7 +13,8 @@ from scenes.mitsuba.usage import compute_usage
 from scenes.sources import load_reflectance
 from studies.scene_aware import scene_study
 from studies.scene_fit import USAGE_FLOOR, fit_for_scene, scene_data, scene_weights
-from studies.selection import DEFAULT_TOLERANCE, parse_tolerance, select_model
+from studies.selection import DEFAULT_TOLERANCE, candidate_order, parse_tolerance, select_model
+from studies.shader_cost import SHADER_INSTRUCTIONS, measure_shader_instructions
 
 STRIDE = 6
 SMALL_USAGE = {"resolution": (32, 32), "rays_per_pixel": 2, "light_samples": 4}
@@ -80,9 +81,27 @@ def test_select_model_matte_picks_lambert(three_lights):
     sel = select("white-diffuse", three_lights, "40dB")
     assert sel.chosen == "lambert" and sel.met
     assert [c.model for c in sel.candidates] == ["lambert"]
-    assert sel.untried == DEFAULT_MODELS[1:]  # the default candidates, cheapest first
-    assert all(c.cost_s_per_sample > 0 for c in sel.candidates)
+    # the default candidates, cheapest first by the stated shader cost
+    assert sel.untried == ("blinn-phong", "phong", "torrance-sparrow")
+    assert [c.cost for c in sel.candidates] == [SHADER_INSTRUCTIONS["lambert"]]
     assert "chosen: lambert" in "\n".join(sel.lines())
+
+
+def test_selection_orders_by_the_stated_shader_cost_with_registry_ties():
+    """Defect 12: cheapest first by what the exported shader costs, not the registry order
+    nor a timing; equal costs keep the registry order."""
+    assert candidate_order(["ggx", "torrance-sparrow", "blinn-phong", "lambert", "phong"]) == [
+        "lambert", "blinn-phong", "phong", "torrance-sparrow", "ggx"]  # fmt: skip
+    same = {name: 1.0 for name in MODELS}
+    assert candidate_order(["ggx", "phong", "lambert"], same) == ["lambert", "phong", "ggx"]
+    assert candidate_order(["phong", "lambert"], {"phong": 1.0, "lambert": 2.0}) == [
+        "phong", "lambert"]  # fmt: skip
+
+
+def test_stated_shader_cost_is_what_the_compiler_counts():
+    """The table is the measurement (`python -m studies.shader_cost` regenerates it)."""
+    assert set(SHADER_INSTRUCTIONS) == set(MODELS)
+    assert measure_shader_instructions() == dict(SHADER_INSTRUCTIONS)
 
 
 def test_select_model_highlight_rejects_lambert(three_lights):
