@@ -15,6 +15,9 @@ from types import MappingProxyType
 
 from brdf import DataFormatError, InvalidParameterError, OutputError, UnknownNameError, get_model
 
+FLOAT32_MAX = 3.4028234663852886e38
+"""The largest float32: every exported parameter must fit (shaders and engines use float32)."""
+
 
 @dataclass(frozen=True)
 class ExportOptions:
@@ -253,9 +256,16 @@ def export_records(
     for r in records:
         try:
             model = get_model(r["model"])
-            model.validate(r["params"])
+            checked = model.validate(r["params"])
         except KeyError as exc:
             raise DataFormatError(f"params record has no {exc}") from None
+        for name, value in checked.items():
+            values = [float(v) for v in getattr(value, "flat", [value])]
+            if any(abs(v) > FLOAT32_MAX for v in values):
+                raise InvalidParameterError(
+                    f"{r.get('material')}/{model.name}: {name}={value.tolist()} is beyond "
+                    f"float32's range ({FLOAT32_MAX:.4g}), the precision shaders and engines use"
+                )
         if export_format.models is not None and model.name not in export_format.models:
             raise InvalidParameterError(
                 f"the {fmt} export takes records of {', '.join(export_format.models)} only; "

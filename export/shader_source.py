@@ -25,7 +25,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from brdf import BRDFModel, UnknownNameError, get_model
+from brdf import BRDFModel, InvalidParameterError, UnknownNameError, get_model
 
 PRELUDE = """\
 const float BRDF_PI = 3.14159265358979;
@@ -170,7 +170,10 @@ def const_name(parameter: str) -> str:
 
 
 def format_float(x: float) -> str:
-    """The shortest literal valid in GLSL and HLSL that round-trips the float32 value of x."""
+    """The shortest literal valid in GLSL and HLSL that round-trips the float32 value of x
+    (`InvalidParameterError` when x is beyond float32's range)."""
+    if not abs(float(x)) <= float(np.finfo(np.float32).max):
+        raise InvalidParameterError(f"{x!r} is beyond float32's range: no shader constant holds it")
     text = str(np.float32(x))
     if "e" not in text and "." not in text:
         text += ".0"

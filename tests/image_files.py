@@ -15,11 +15,11 @@ def png_chunk(kind: bytes, data: bytes) -> bytes:
 
 def declared_png(width: int, height: int, *, colour_type: int = 2, rows: int = 4) -> bytes:
     """A PNG whose IHDR declares `width` x `height` 8-bit pixels (colour type 2: RGB, 0: grey,
-    4: grey + alpha, 6: RGBA) of zeros, with the data of only its first `rows` rows: the header
-    is what matters (a full 12000 x 12000 file is 0.5 MB but takes seconds to compress)."""
+    4: grey + alpha, 6: RGBA) of zeros, with the data of only its first `rows` rows (at most
+    1 MiB of them): the header is what matters (a full 12000 x 12000 file is 0.5 MB but takes
+    seconds to compress)."""
     channels = {0: 1, 2: 3, 4: 2, 6: 4}[colour_type]
-    row = b"\x00" * (1 + width * channels)
-    data = zlib.compress(row * rows, 9)
+    data = zlib.compress(b"\x00" * min((1 + width * channels) * rows, 1 << 20), 9)
     header = struct.pack(">IIBBBBB", width, height, 8, colour_type, 0, 0, 0)
     return (
         b"\x89PNG\r\n\x1a\n"

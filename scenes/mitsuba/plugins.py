@@ -53,13 +53,23 @@ def plugin_name(model_name: str) -> str:
     return "brdf_" + get_model(model_name).name.replace("-", "_")
 
 
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
 def model_bsdf_dict(model_name: str, params: Mapping[str, object]) -> dict:
-    """Mitsuba BSDF dict of `model_name` with `params` (validated; RGB as lists of 3 floats)."""
+    """Mitsuba BSDF dict of `model_name` with `params` (validated; RGB as lists of 3 floats).
+
+    A value beyond float32's range (Mitsuba's CPU variant renders in float32) is refused."""
     model = get_model(model_name)
     checked = model.validate(params)
     bsdf: dict = {"type": plugin_name(model.name)}
     for p in model.parameters:
         value = checked[p.name]
+        if np.any(np.abs(value) > FLOAT32_MAX):
+            raise InvalidParameterError(
+                f"model {model.name!r}: {p.name}={np.asarray(value).tolist()} is beyond "
+                f"float32's range ({FLOAT32_MAX:.4g}), the precision Mitsuba renders in"
+            )
         bsdf[p.name] = [float(v) for v in value] if p.colour else float(value)
     return bsdf
 

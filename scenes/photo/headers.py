@@ -35,8 +35,9 @@ MAX_DECODED_BYTES = 1 << 30
 MAX_EXR_CHANNELS = 64
 MAX_FILE_BYTES = 1 << 30
 """The largest image file read, in bytes."""
-PIL_FORMATS = ("PNG", "JPEG", "MPO")
-"""Decoders allowed for .png / .jpg files (MPO: a camera's multi-picture JPEG)."""
+PIL_FORMATS = ("PNG", "JPEG")
+"""Decoders allowed for .png / .jpg files (Pillow's JPEG decoder also opens a camera's
+multi-picture MPO files)."""
 
 
 @dataclass(frozen=True)

@@ -6,10 +6,16 @@ sidecars (deep nesting, NaN, wrong types, path-like names, invalid UTF-8, byte d
 ``.npz`` samples files (truncated, byte-flipped, compressed with a bad CRC, a ``.npy``
 renamed, wrong keys / shapes / dtypes, NaN, overflowing weights, damaged metadata), BSDF
 JSON for `synth` (NaN, out-of-range or wrongly typed parameters, unknown or path-like
-types, deep nesting, byte damage) and special files (FIFOs, devices, directories,
-symlink loops). The library readers must raise only our named errors (`BRDFError`
-subclasses) or accept the data; a seeded sample of the rejected ones goes through the real
-CLI (``brdf-fit fit FILE --models lambert --out-dir D``, ``brdf-fit synth JSON --out F``),
+types, deep nesting, byte damage), special files (FIFOs, devices, directories, symlink
+loops), images as `fit-images` reads them (PNG, JPEG and EXR, masks among them: truncated,
+byte-flipped, declaring huge sizes or decompression bombs, grey / alpha / palette / 1-bit /
+16-bit / RGBA / luminance-only channels, NaN, inf, negative and all-zero values, one format
+under another's suffix) and params.json as `export`, `raster` and `render` read it (unknown
+or path-like models, parameters missing, extra, out of range, wrongly shaped or typed, byte
+damage). The library readers must raise only our named errors (`BRDFError` subclasses) or
+accept the data; a seeded sample of the rejected ones goes through the real CLI (``brdf-fit
+fit FILE --models lambert --out-dir D``, ``brdf-fit synth JSON --out F``, ``brdf-fit
+fit-images IMAGE --scene grazing``, ``brdf-fit export / raster / render`` of a params.json),
 which must exit 2 with exactly one stderr line, no traceback and no output files.
 
 Outcomes per case: clean error (a `BRDFError`), accepted (valid data), crash (any other
@@ -33,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from image_files import declared_png, exr_bytes, with_data_window
 
 from brdf import MERLTable, read_merl, read_samples, write_merl
 from brdf.errors import BRDFError
@@ -49,6 +56,11 @@ MEASURED = {
     "bsdf": "170 tried: 170 clean error, 0 crash (null used to segfault Mitsuba), 0 hang",
     "special": "24 tried (FIFO, devices, directory, symlinks x 3 readers): 24 clean error",
     "cli": "24 run: 24 clean error (exit 2, one stderr line), 0 traceback, 0 partial output",
+    "image": "278 tried: 211 clean error, 67 accepted (valid masks and modes, byte flips "
+    "outside the pixels), 0 crash (OpenEXR's own prints used to add stderr lines), 0 hang",
+    "params": "180 tried per reader (export / raster / render): 178 / 177 / 178 clean error, "
+    "the rest valid, 0 crash (albedos beyond float32 used to warn and write inf), 0 hang",
+    "cli-inputs": "7 run: 7 clean error (exit 2, one stderr line), 0 traceback, 0 partial output",
 }
 """Counts measured on the 2-core machine (the test prints the current ones with -s)."""
 
@@ -463,6 +475,239 @@ def test_fuzz_special_files(tmp_path):
     check("special", results, 20)
 
 
+# --- images and params.json -------------------------------------------------------------------
+
+
+def _png(array: np.ndarray, mode: str | None = None) -> bytes:
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    image = Image.fromarray(array)
+    (image.convert(mode) if mode else image).save(buffer, format="PNG")
+    return buffer.getvalue()
+
+
+def _jpeg(array: np.ndarray) -> bytes:
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(array).save(buffer, format="JPEG", quality=90)
+    return buffer.getvalue()
+
+
+def _damaged(rng: np.random.Generator, data: bytes, count: int, label: str) -> list:
+    """(label, bytes, must_fail) truncations (must fail) and byte flips (may be accepted)."""
+    out = []
+    for i in range(count):
+        if i % 2 == 0:
+            out.append((f"{label}-cut-{i}", data[: int(rng.integers(0, len(data)))], True))
+        else:
+            flipped = bytearray(data)
+            for _ in range(int(rng.integers(1, 6))):
+                flipped[int(rng.integers(0, len(flipped)))] ^= int(rng.integers(1, 256))
+            out.append((f"{label}-flip-{i}", bytes(flipped), False))
+    return out
+
+
+def image_cases(rng: np.random.Generator) -> list[tuple[str, str, bytes, bool]]:
+    """(label, suffix, bytes, must_fail) of damaged and odd images."""
+    rgb = rng.integers(1, 256, (32, 32, 3), dtype=np.uint8)
+    linear = rng.uniform(0.01, 2.0, (32, 32, 3)).astype(np.float32)
+    png, jpeg, exr = _png(rgb), _jpeg(rgb), exr_bytes(linear)
+    cases = [("valid-png", ".png", png, False), ("valid-jpeg", ".jpg", jpeg, False),
+             ("valid-exr", ".exr", exr, False)]  # fmt: skip
+    for data, suffix, label in ((png, ".png", "png"), (jpeg, ".jpg", "jpeg"), (exr, ".exr", "exr")):
+        cases += [(lab, suffix, d, f) for lab, d, f in _damaged(rng, data, 60, label)]
+    for width, height in ((12000, 12000), (20000, 20000), (65535, 1), (1, 65535), (0, 0),
+                          (8192, 8192), (4097, 4096), (2**31 - 1, 2**31 - 1)):  # fmt: skip
+        for colour in (2, 0, 6):
+            cases.append((f"declared-{width}x{height}-c{colour}", ".png",
+                          declared_png(width, height, colour_type=colour), True))  # fmt: skip
+        cases.append((f"exr-window-{width}x{height}", ".exr",
+                      with_data_window(exr, max(width, 1), max(height, 1)), True))  # fmt: skip
+    sof = bytearray(jpeg)
+    at = sof.index(b"\xff\xc0") + 5  # SOF0: length (2), precision (1), then height, width
+    sof[at : at + 4] = (65500).to_bytes(2, "big") * 2
+    cases.append(("jpeg-declares-65500x65500", ".jpg", bytes(sof), True))
+    mask = np.where(rgb[..., 0] > 128, 255, 0).astype(np.uint8)
+    for label, data in (
+        ("mask-grey", _png(mask)),
+        ("mask-1bit", _png(mask > 0, mode="1")),
+        ("mask-grey-alpha", _png(np.stack([mask, mask], axis=-1), mode="LA")),
+        ("rgba", _png(np.concatenate([rgb, rgb[..., :1]], axis=-1))),
+        ("palette", _palette_png(mask)),
+        ("grey-16bit", _png(mask.astype(np.uint16) * 257)),
+    ):
+        cases.append((label, ".png", data, False))
+    cases += [("mask-all-zero", ".png", _png(np.zeros((32, 32), np.uint8)), True),
+              ("rgb-all-zero", ".png", _png(np.zeros((8, 8, 3), np.uint8)), True)]  # fmt: skip
+    for label, channels in (("exr-y-only", "Y"), ("exr-rg", "RG"), ("exr-rgba", "RGBA"),
+                            ("exr-rgbz", "RGBZ")):  # fmt: skip
+        data = exr_bytes(np.ones((8, 8, len(channels))), channels)
+        cases.append((label, ".exr", data, label in ("exr-y-only", "exr-rg")))
+    cases.append(("exr-72-channels", ".exr", exr_bytes(np.ones((2, 2, 72)), _names(72)), True))
+    for value in (np.nan, np.inf, -np.inf, -1.0):
+        bad = linear.copy()
+        bad[int(rng.integers(0, 32)), int(rng.integers(0, 32)), int(rng.integers(0, 3))] = value
+        cases.append((f"exr-{value}", ".exr", exr_bytes(bad), True))
+    cases.append(("exr-all-nan", ".exr", exr_bytes(np.full((8, 8, 3), np.nan)), True))
+    cases.append(("exr-all-zero", ".exr", exr_bytes(np.zeros((8, 8, 3))), True))
+    cases += [("png-as-exr", ".exr", png, True), ("exr-as-png", ".png", exr, True),
+              ("jpeg-as-png", ".png", jpeg, False), ("gif-as-png", ".png", _gif(mask), True),
+              ("empty-png", ".png", b"", True), ("empty-exr", ".exr", b"", True),
+              ("text-as-jpeg", ".jpg", b"not an image at all", True),
+              ("png-unknown-suffix", ".tiff", png, True)]  # fmt: skip
+    return cases
+
+
+def _names(count: int) -> list[str]:
+    return ["R", "G", "B"] + [f"c{i}" for i in range(count - 3)]
+
+
+def _palette_png(mask: np.ndarray) -> bytes:
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(mask).convert("P").save(buffer, format="PNG")
+    return buffer.getvalue()
+
+
+def _gif(mask: np.ndarray) -> bytes:
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(mask).save(buffer, format="GIF")
+    return buffer.getvalue()
+
+
+FIT_KEYS = {"metric": "ngan", "loss": 0.01, "rmse": 0.01, "iterations": 3, "time_s": 0.1,
+            "status": "converged"}  # fmt: skip
+VALID_PARAMS = [
+    {"material": "gold", "model": "lambert", "params": {"kd": [0.4, 0.3, 0.2]}, **FIT_KEYS},
+    {"material": "gold", "model": "blinn-phong",
+     "params": {"kd": [0.1] * 3, "ks": [0.8, 0.6, 0.3], "exponent": 90.0}, **FIT_KEYS},
+    {"material": "gold", "model": "ggx", "params": {"kd": [0.0] * 3, "ks": [1.0] * 3,
+     "roughness": 0.05, "f0": [1.0, 0.8, 0.35]}, **FIT_KEYS},
+]  # fmt: skip
+
+
+def params_cases(rng: np.random.Generator) -> list[tuple[str, bytes, bool]]:
+    """(label, params.json bytes, must_fail) of damaged fit tables."""
+
+    def text(records) -> bytes:
+        return json.dumps(records).encode()
+
+    out = [("valid", text(VALID_PARAMS), False)]
+
+    def record(i: int, **change) -> list:
+        records = json.loads(json.dumps(VALID_PARAMS))
+        records[i].update(change)
+        return records
+
+    def param(i: int, name: str, value) -> list:
+        records = json.loads(json.dumps(VALID_PARAMS))
+        records[i]["params"][name] = value
+        return records
+
+    for model in ("no-such-model", "../lambert", "", "Lambert", "x" * 200, "gltf\u0000", 7, None):
+        out.append((f"model-{model!r}"[:40], text(record(0, model=model)), True))
+    for params in ([], "kd", None, 1.0, {}, {"kd": [0.4, 0.3, 0.2], "ks": 0.5}):
+        out.append((f"params-{params!r}"[:40], text(record(0, params=params)), True))
+    # a tiny roughness is a number the models take (floored); albedos beyond float32 are not
+    allowed = (1e-30,)
+    for name, values in (("kd", [-0.1, [0.1, 0.2], [0.1] * 4, "x", None, [None] * 3, 1e308,
+                                 [1e308] * 3, True, [[0.1]] * 3, {"r": 1}]),
+                         ("exponent", [0.0, -5.0, 1e308, "90", [90.0] * 3, None, 1e7]),
+                         ("ks", [-1.0, [0.1, -0.1, 0.1], 1e300])):  # fmt: skip
+        for value in values:
+            out.append((f"{name}-{value!r}"[:40], text(param(1, name, value)), True))
+    for name, values in (("roughness", [0.0, -0.1, 1.5, 1e-30, [0.05] * 3]),
+                         ("f0", [-0.5, 1.5, [1.0, 2.0, 0.3]])):  # fmt: skip
+        for value in values:
+            label = f"ggx-{name}-{value!r}"[:40]
+            out.append((label, text(param(2, name, value)), value not in allowed))
+    out.append(("missing-exponent", text([{**VALID_PARAMS[1], "params": {"kd": [0.1] * 3,
+                "ks": [0.5] * 3}}]), True))  # fmt: skip
+    for key in ("material", "model", "params", "status", "metric"):
+        records = json.loads(json.dumps(VALID_PARAMS))
+        del records[0][key]
+        out.append((f"no-{key}", text(records), True))
+    for status in ("done", "", None, 1):
+        out.append((f"status-{status!r}", text(record(0, status=status)), True))
+    for material in ("../up", "a/b", "", "m" * 101, None, 3):
+        out.append((f"material-{material!r}"[:40], text(record(0, material=material)), True))
+    out.append(("duplicate-records", text(VALID_PARAMS + VALID_PARAMS[:1]), False))
+    for top in (b"", b"[]", b"{}", b"null", b"[1]", b"[[]]", b"NaN", b'[{"params": NaN}]'):
+        out.append((f"top-{top!r}", top, True))
+    out.append(("deep", b"[" * 5000 + b"]" * 5000, True))
+    base = text(VALID_PARAMS)
+    while len(out) < 180:
+        data = bytearray(base)
+        if rng.random() < 0.5:
+            data = data[: int(rng.integers(0, len(data)))]
+        else:
+            for _ in range(int(rng.integers(1, 4))):
+                data[int(rng.integers(0, len(data)))] = int(rng.integers(32, 127))
+        out.append((f"damaged-{len(out)}", bytes(data), False))
+    return out
+
+
+def read_as_export(path: Path) -> None:
+    """What `brdf-fit export --format brdf-explorer` reads and checks, into a scratch folder."""
+    import tempfile
+
+    from export import export_records, records_for_format, select_records
+    from fitting import read_params
+
+    records, _ = records_for_format(select_records(read_params(path)), "brdf-explorer")
+    with tempfile.TemporaryDirectory() as folder:
+        export_records(records, "brdf-explorer", folder)
+
+
+def read_as_raster(path: Path) -> None:
+    """What `brdf-fit raster` reads and checks before it draws."""
+    from export import select_records
+    from fitting import read_params
+    from scenes import model_bsdf_dict
+
+    for r in select_records(read_params(path)):
+        model_bsdf_dict(r["model"], r["params"])
+
+
+def read_as_render(path: Path) -> None:
+    """What `brdf-fit render --reference gold` reads and checks before it renders."""
+    from fitting import read_params
+    from scenes.mitsuba.comparison import select_fits
+
+    select_fits(read_params(path), ["gold"])
+
+
+def test_fuzz_image_readers(tmp_path):
+    from scenes.photo.photographs import read_photograph
+
+    rng = np.random.default_rng(SEED + 5)
+    results = []
+    for i, (label, suffix, data, must_fail) in enumerate(image_cases(rng)):
+        path = tmp_path / f"{i}{suffix}"
+        path.write_bytes(data)
+        results.append((label, *outcome_of(read_photograph, path), must_fail))
+        if i % 7 == 0:  # some against a film too
+            film = (lambda p: read_photograph(p, film=(32, 32)), path)
+            results.append((f"film-{label}", *outcome_of(*film), must_fail))
+    check("image", results, 270)
+
+
+@pytest.mark.parametrize("reader", [read_as_export, read_as_raster, read_as_render])
+def test_fuzz_params_json(tmp_path, reader):
+    rng = np.random.default_rng(SEED + 6)
+    results = []
+    for i, (label, data, must_fail) in enumerate(params_cases(rng)):
+        path = tmp_path / f"{i}.json"
+        path.write_bytes(data)
+        results.append((label, *outcome_of(reader, path), must_fail))
+    check(f"params ({reader.__name__})", results, 180)
+
+
 # --- the real CLI -----------------------------------------------------------------------------
 
 
@@ -522,3 +767,38 @@ def test_fuzz_cli_sample(tmp_path, full_table):
     problems = [(a, o, d) for a, o, d in results if o != "clean error"]
     assert not problems, problems[:5]
     assert counts["clean error"] == len(runs) >= CLI_SAMPLE - 1
+
+
+def test_fuzz_cli_inputs_sample(tmp_path):
+    """A seeded sample of refused images through ``fit-images`` and of refused params.json
+    through ``export``, ``raster`` and ``render``: exit 2, one line, nothing written."""
+    rng = np.random.default_rng(SEED + 7)
+    inputs = tmp_path / "inputs"
+    inputs.mkdir()
+    images = [c for c in image_cases(np.random.default_rng(SEED + 5)) if c[3]]
+    runs = []
+    for i in rng.permutation(len(images))[:4]:
+        label, suffix, data, _ = images[i]
+        path = inputs / f"image-{i}{suffix}"
+        path.write_bytes(data)
+        out = tmp_path / f"fit-images-{i}"
+        runs.append((["fit-images", str(path), "--scene", "grazing", "--models", "lambert",
+                      "--out-dir", str(out), "--quiet"], out))  # fmt: skip
+    params = [c for c in params_cases(np.random.default_rng(SEED + 6)) if c[2]]
+    commands = (
+        ["export", "{P}", "--format", "brdf-explorer", "--out-dir", "{O}"],
+        ["raster", "--fit", "{P}", "--resolution", "8x8", "--supersample", "1", "--out-dir", "{O}"],
+        ["render", "--reference", "gold", "--fit", "{P}", "--spp", "1", "--resolution", "8x8",
+         "--out-dir", "{O}", "--quiet"],
+    )  # fmt: skip
+    for command, i in zip(commands, rng.permutation(len(params))[:3], strict=True):
+        path = inputs / f"params-{i}.json"
+        path.write_bytes(params[i][1])
+        out = tmp_path / f"{command[0]}-{i}"
+        runs.append(([a.replace("{P}", str(path)).replace("{O}", str(out)) for a in command], out))
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        results = list(pool.map(lambda run: (run[0], *run_cli(*run)), runs))
+    counts = tally("cli-inputs", [(" ".join(a)[:80], o, d) for a, o, d in results])
+    problems = [(a, o, d) for a, o, d in results if o != "clean error"]
+    assert not problems, problems[:5]
+    assert counts["clean error"] == len(runs) == 7
