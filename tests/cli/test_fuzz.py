@@ -240,14 +240,18 @@ def sidecar_texts(rng: np.random.Generator) -> list[tuple[str, bytes, bool]]:
     out += [("utf8", b'{"material": "\xff\xfe"}', True), ("bom", b"\xef\xbb\xbf{}", True)]
     out.append(("huge-int", b'{"seed": ' + b"9" * 5000 + b"}", True))
     while len(out) < 200:
-        data = bytearray(base)
-        if rng.random() < 0.5:
-            data = data[: int(rng.integers(0, len(data)))]
-        else:
-            for _ in range(int(rng.integers(1, 4))):
-                data[int(rng.integers(0, len(data)))] = int(rng.integers(0, 256))
-        out.append((f"damaged-{len(out)}", bytes(data), False))
+        out.append((f"damaged-{len(out)}", damaged_text(rng, base, (0, 256)), False))
     return out
+
+
+def damaged_text(rng: np.random.Generator, base: bytes, byte_range: tuple[int, int]) -> bytes:
+    """`base` cut at a random length, or with 1 to 3 bytes replaced from `byte_range`."""
+    data = bytearray(base)
+    if rng.random() < 0.5:
+        return bytes(data[: int(rng.integers(0, len(data)))])
+    for _ in range(int(rng.integers(1, 4))):
+        data[int(rng.integers(0, len(data)))] = int(rng.integers(*byte_range))
+    return bytes(data)
 
 
 def npz_cases(rng: np.random.Generator) -> list[Case]:
@@ -642,13 +646,7 @@ def params_cases(rng: np.random.Generator) -> list[tuple[str, bytes, bool]]:
     out.append(("deep", b"[" * 5000 + b"]" * 5000, True))
     base = text(VALID_PARAMS)
     while len(out) < 180:
-        data = bytearray(base)
-        if rng.random() < 0.5:
-            data = data[: int(rng.integers(0, len(data)))]
-        else:
-            for _ in range(int(rng.integers(1, 4))):
-                data[int(rng.integers(0, len(data)))] = int(rng.integers(32, 127))
-        out.append((f"damaged-{len(out)}", bytes(data), False))
+        out.append((f"damaged-{len(out)}", damaged_text(rng, base, (32, 127)), False))
     return out
 
 
