@@ -38,6 +38,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "(default 16)")  # fmt: skip
     parser.add_argument("--resolution", type=options.resolution, default="64x64",
                         help="mitsuba: WxH of the substitution renders (default 64x64)")  # fmt: skip
+    parser.add_argument("--exposure", type=options.finite("--exposure", 1e-6, 1e12), default=None,
+                        metavar="S", help="d3d9: divide the lights by S (default: the peak of "
+                        "the fitted image, so the highlight fits in [0, 1]; 1: the scene's own "
+                        "radiometry, the highlight clipped as a display clips it)")  # fmt: skip
     options.add_seed(parser)
     parser.add_argument("--no-measure", action="store_true",
                         help="mitsuba: do not render the substitution (the file says 'not "
@@ -76,7 +80,9 @@ def run(args: argparse.Namespace) -> int:
         from scenes.raster.pipeline import fixed_function_mesh
 
         mesh = fixed_function_mesh(spec)
-    options = ExportOptions(scene=spec.name, lights=spec.lights, camera=spec.camera, mesh=mesh)
+    options = ExportOptions(
+        scene=spec.name, lights=spec.lights, camera=spec.camera, mesh=mesh, exposure=args.exposure
+    )
     results = export_records(
         records, args.format, args.out_dir, options=options, force=not args.no_force
     )

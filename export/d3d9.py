@@ -64,8 +64,9 @@ FIT_RESOLUTION = (128, 128)
 GL_MAX_SHININESS = 128.0
 """OpenGL's limit of GL_SHININESS: [0, 128]."""
 CLOSE_RELATIVE_L2 = 0.1
-"""A fixed-function image within this linear relative L2 of the model's image is called close
-(the in-scene tolerance `fit --scene --select` uses by default)."""
+"""A fixed-function image within this relative L2 of the model's image, linear and
+display-referred, is called close (the in-scene tolerance `fit --scene --select` uses by
+default)."""
 _POWER_GRID = {"d3d9": np.geomspace(1.0, 1e5, 16), "opengl": np.geomspace(1.0, 128.0, 8)}
 _GN_STEPS = 12
 _GOLDEN_STEPS = 8
@@ -131,7 +132,8 @@ class FixedFunctionFit:
 
     @property
     def close(self) -> bool:
-        return self.relative_l2 <= CLOSE_RELATIVE_L2
+        display = float(self.errors["display"]["relative_l2"])
+        return max(self.relative_l2, display) <= CLOSE_RELATIVE_L2
 
 
 def material(diffuse, specular, power: float, ambient=None, emissive=(0.0, 0.0, 0.0)) -> dict:
@@ -368,6 +370,7 @@ def fit_fixed_function(
     *,
     api: str = "d3d9",
     resolution: tuple[int, int] = FIT_RESOLUTION,
+    exposure: float | None = None,
 ) -> FixedFunctionFit:
     """The fixed-function material whose image, as the pipeline draws it, is closest to the
     fitted model's image in the scene given by `lights`, `camera` and `mesh`.
@@ -381,6 +384,9 @@ def fit_fixed_function(
     - `api`: ``"d3d9"`` (D3DMATERIAL9, D3DLIGHT9, Power unbounded) or ``"opengl"``
       (glMaterial, glLight, GL_SHININESS <= 128).
     - `resolution`: (width, height) of the comparison.
+    - `exposure`: s, the lights' scale (radiance = s x the drawn value); None: `exposure_for`
+      the model's image, so that its highlight fits in [0, 1]; 1 keeps the scene's own
+      radiometry, and the highlight clips as a display clips it.
 
     **Returns:**
 
@@ -393,7 +399,11 @@ def fit_fixed_function(
     if not coverage.mask.any():
         raise InvalidParameterError("the scene's camera sees none of the mesh")
     target = target_image(model.name, p, coverage, mesh, lights)
-    exposure = exposure_for(target)
+    if exposure is None:
+        exposure = exposure_for(target)
+    elif not (isinstance(exposure, int | float) and math.isfinite(exposure) and exposure > 0):
+        raise InvalidParameterError(f"exposure must be a finite number > 0, got {exposure!r}")
+    exposure = float(exposure)
     records = _scene_lights(lights, exposure, api)
     radiance = global_ambient(lights) / exposure
     ambient = d3dcolor_rgb(radiance) if api == "d3d9" else radiance
@@ -512,8 +522,9 @@ def d3d9_document(record: Mapping, fit: FixedFunctionFit, scene: str, gl_fit=Non
         "render_states": {**RENDER_STATES, "D3DRS_AMBIENT": d3dcolor(fit.ambient)},
         "exposure": fit.exposure,
         "exposure_note": "the lights' colours are the radiometric ones divided by the "
-        "exposure s, so that the highlight fits in [0, 1]: the drawn image times s is "
-        "radiance (D3DRS_AMBIENT is the environment radiance / s, a D3DCOLOR)",
+        "exposure s (by default the peak of the fitted model's image, so that the highlight "
+        "fits in [0, 1]): the drawn image times s is radiance (D3DRS_AMBIENT is the "
+        "environment radiance / s, a D3DCOLOR)",
         "coordinates": "world space of the scene (right-handed, y up); fixed-function lighting "
         "is invariant under the view transform, so set these with an identity world matrix "
         "and the scene's camera (flip z for a left-handed set-up)",
@@ -551,6 +562,7 @@ def write_d3d9(
     mesh,
     scene: str,
     resolution: tuple[int, int] = FIT_RESOLUTION,
+    exposure: float | None = None,
 ):
     """Write ``<stem>.d3d9.json``: the D3DMATERIAL9 fitted to the record in the scene, the
     scene's D3DLIGHT9 and render states, the OpenGL equivalent fitted for OpenGL's limits,
@@ -566,6 +578,8 @@ def write_d3d9(
     - `mesh`: the scene's object (`fixed_function.Mesh`).
     - `scene`: the scene's name, recorded in the file.
     - `resolution`: (width, height) of the in-scene comparison.
+    - `exposure`: the lights' scale s (None: the highlight fits in [0, 1]; see
+      `fit_fixed_function`).
 
     **Returns:**
 
@@ -587,6 +601,7 @@ def write_d3d9(
             mesh,
             api=api,
             resolution=resolution,
+            exposure=exposure,
         )  # fmt: skip
         for api in ("d3d9", "opengl")
     }

@@ -35,6 +35,9 @@ class ExportOptions:
     e.g. `scenes.raster.pipeline.fixed_function_mesh`); the d3d9 export needs it."""
     fit_resolution: tuple[int, int] = (128, 128)
     """(width, height) of the d3d9 export's in-scene comparison."""
+    exposure: float | None = None
+    """The d3d9 export's light scale s (None: the fitted image's peak, so that the highlight
+    fits in [0, 1]; 1: the scene's own radiometry)."""
 
 
 @dataclass(frozen=True)
@@ -112,7 +115,7 @@ def _d3d9(record, out_dir, stem, options):
         raise InvalidParameterError("the d3d9 export needs the scene's lights, camera and mesh")
     return write_d3d9(
         record, out_dir, stem, lights=options.lights, camera=options.camera, mesh=options.mesh,
-        scene=options.scene, resolution=options.fit_resolution,
+        scene=options.scene, resolution=options.fit_resolution, exposure=options.exposure,
     )  # fmt: skip
 
 

@@ -204,3 +204,16 @@ def test_no_export_writes_a_light_setlight_refuses(tmp_path):
             light["Attenuation0"] = light["Attenuation1"] = 0.0
         with pytest.raises(InvalidParameterError, match="D3DLIGHT9 rim"):
             check_d3d_light(light)
+
+
+def test_exposure_one_keeps_the_scenes_radiometry_and_clips_the_highlight():
+    auto = fit_fixed_function("blinn-phong", SHARP, THREE_LIGHTS, CAMERA, SPHERE, resolution=SIZE)
+    one = fit_fixed_function(
+        "blinn-phong", SHARP, THREE_LIGHTS, CAMERA, SPHERE, resolution=SIZE, exposure=1.0
+    )
+    assert one.exposure == 1.0 and one.lights[0]["Diffuse"] == d3d_light(THREE_LIGHTS[0])["Diffuse"]
+    assert one.relative_l2 > 2 * auto.relative_l2  # the highlight's radiance clips
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(InvalidParameterError, match="exposure"):
+            fit_fixed_function("lambert", FITTED["lambert"], THREE_LIGHTS, CAMERA, LOWPOLY,
+                               resolution=(8, 8), exposure=bad)  # fmt: skip
