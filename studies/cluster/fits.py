@@ -89,8 +89,8 @@ def fit_many_distributed(
     per_dataset: dict[int, list] = {}
     items = map(_portable, datasets)
     for index, results in iter_tasks(
-        _fit_task, items, list(models), options, loading, cache, client=client, retries=retries,
-        name="fit",
+        _fit_task, items, [_by_name(m) for m in models], options, loading, cache,
+        client=client, retries=retries, name="fit",
     ):  # fmt: skip
         per_dataset[index] = results
         for result in results if progress is not None else ():
@@ -128,6 +128,16 @@ def _fit_task(item, models, options, loading: Loading, cache_dir: str | None) ->
 
     use_caches(cache_dir)
     return fit_many([_loaded(item, loading=loading)], models, options)
+
+
+def _by_name(model):
+    """A registry model as its name, so that the worker fits its own registry's model: an
+    unpickled copy is not the registry's, and the traced-solver cache serves only those
+    (`fitting.trace_cache`), so every worker would trace and compile each solver again."""
+    from brdf import MODELS
+
+    name = getattr(model, "name", None)
+    return name if name is not None and MODELS.get(name) is model else model
 
 
 def _loaded(item, *, loading: Loading) -> tuple:

@@ -89,8 +89,8 @@ def open_client(
     **Arguments:**
 
     - `workers`: start a `LocalCluster` of that many worker processes, one thread each
-      (``processes=True``, on 127.0.0.1, no dashboard); it is closed, with its processes, when the block
-      ends, however it ends.
+      (``processes=True``, on 127.0.0.1, no dashboard); it is closed, with its processes,
+      when the block ends, however it ends.
     - `scheduler`: the address of a running scheduler (``tcp://host:8786``, as
       ``dask scheduler`` prints it); the client is closed at the end, the cluster is left
       running. At most one of `workers` and `scheduler`; with neither, yields None and

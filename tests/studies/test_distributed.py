@@ -91,10 +91,15 @@ def test_fit_many_distributed_equals_in_process_and_survives_a_killed_worker(
     client, cache_dir, datasets, in_process
 ):
     """Arrays and paths alike give the in-process records to the last digit, in the same
-    order; then, with one worker SIGKILLed while it runs a task, no record is lost or
-    duplicated (the scheduler runs that task again on the other worker)."""
-    got = fit_many_distributed(datasets, MODEL_NAMES, OPTIONS, client=client, cache_dir=cache_dir)
+    order, and the workers compile nothing this process has compiled (registry models, as
+    the CLI passes them, reach the workers' caches); then, with one worker SIGKILLed while
+    it runs a task, no record is lost or duplicated (the scheduler runs that task again on
+    the other worker)."""
+    compiled = sorted((cache_dir / "jax").iterdir())
+    models = [MODELS[name] for name in MODEL_NAMES]
+    got = fit_many_distributed(datasets, models, OPTIONS, client=client, cache_dir=cache_dir)
     assert without_times(got) == without_times(in_process)
+    assert sorted((cache_dir / "jax").iterdir()) == compiled
 
     killed = []
 
@@ -129,16 +134,18 @@ def test_bad_data_fails_the_run_with_its_own_error(client, cache_dir, datasets, 
 def test_cli_fit_on_a_scheduler_writes_the_in_process_records(
     client, datasets, in_process, tmp_path, capsys
 ):
+    """The files read by the workers, or here and sent as arrays (--send-data)."""
     paths = [item for item in datasets if isinstance(item, str)]
-    out = tmp_path / "out"
-    code = main(["fit", *paths, "--models", ",".join(MODEL_NAMES), "--solver", "gauss-newton",
-                 "--restarts", "0", "--scheduler", client.scheduler.address,
-                 "--out-dir", str(out), "--quiet"])  # fmt: skip
-    assert code == 0, capsys.readouterr().err
-    records = json.loads((out / "params.json").read_text())
     names = {Path(p).stem for p in paths}
     expected = [r for r in without_times(in_process) if r["material"] in names]
-    assert [{k: v for k, v in r.items() if not k.endswith("_s")} for r in records] == expected
+    for extra in ([], ["--send-data"]):
+        out = tmp_path / f"out{len(extra)}"
+        code = main(["fit", *paths, "--models", ",".join(MODEL_NAMES), "--solver", "gauss-newton",
+                     "--restarts", "0", "--scheduler", client.scheduler.address,
+                     "--out-dir", str(out), "--quiet", *extra])  # fmt: skip
+        assert code == 0, capsys.readouterr().err
+        records = json.loads((out / "params.json").read_text())
+        assert [{k: v for k, v in r.items() if not k.endswith("_s")} for r in records] == expected
 
 
 def test_cli_synth_many_on_a_scheduler_writes_the_in_process_files(client, tmp_path, capsys):
