@@ -3,7 +3,9 @@
 - `scenes.mitsuba`: Mitsuba 3 (the one variant loader, plugins, gonioreflectometer, renders,
   comparisons, built-in substitution, scene usage);
 - `scenes.raster`: the OpenGL pipeline beside Mitsuba;
-- `scenes.photo`: photographs of a sample, their pixels, fits by differentiable rendering.
+- `scenes.photo`: photographs of a sample, their pixels, fits by differentiable rendering;
+- `scenes.svbrdf`: spatially varying materials, their textured plugins, captures under known
+  lights and the per-texel samples of photographs.
 
 At the top: the scenes (`scene_defs`), the catalog materials, the data specs and the data
 they load (`specs`, `sources`), render settings, and image files, errors and figures
@@ -38,5 +40,5 @@ _SOURCES: dict[str, tuple[str, ...]] = {
 }
 
 __getattr__, __dir__, __all__ = package_names(
-    __name__, _SOURCES, subpackages=("mitsuba", "photo", "raster")
+    __name__, _SOURCES, subpackages=("mitsuba", "photo", "raster", "svbrdf")
 )

@@ -321,7 +321,14 @@ def _plugin_classes():
         def to_string(self):
             return "merl_table[1458000 cells]"
 
-    return AnalyticBSDF, TableBSDF
+    return AnalyticBSDF, TableBSDF, PluginBSDF
+
+
+def plugin_base():
+    """The plugins' shared base class (a `mi.BSDF`): a subclass defines ``eval_pdf`` and
+    ``sample``, and gets ``eval``, ``pdf`` and ``sampled`` (the sample record of a drawn
+    direction); for plugins of other modules (`scenes.svbrdf.plugin`)."""
+    return _plugin_classes()[2]
 
 
 def merl_index(mi, wi, wo):
@@ -363,7 +370,7 @@ def merl_index(mi, wi, wo):
 @functools.cache
 def _register_once() -> tuple[str, ...]:
     mi = load_mitsuba()
-    analytic, table = _plugin_classes()
+    analytic, table, _ = _plugin_classes()
     missing = [name for name in MODELS if name not in TWINS]
     if missing:
         raise NotImplementedError(f"no Dr.Jit twin for model(s) {', '.join(missing)}")
