@@ -27,6 +27,7 @@ display-referred (both at the exposure, clamped to [0, 1], sRGB-encoded).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Mapping, Sequence
@@ -55,7 +56,7 @@ from .fixed_function import (
     draw_pixels,
     gl_light_terms,
     image_errors,
-    lit_vertices,
+    lit_points,
     rasterize,
 )
 from .scene_eval import SphereView, physical_radiance
@@ -207,11 +208,7 @@ class _Problem:
 
 
 def _problem(mesh: Mesh, coverage: Coverage, lights, ambient, api, target) -> _Problem:
-    used, index = np.unique(coverage.vertices, return_inverse=True)
-    local = Coverage(
-        coverage.mask, coverage.face, index.reshape(coverage.vertices.shape), coverage.weights,
-        coverage.camera_position,
-    )  # fmt: skip
+    used, local = coverage.restricted()
     p, n = mesh.positions[used], mesh.normals[used]
     terms = light_terms if api == "d3d9" else gl_light_terms
     key = (lambda k: k) if api == "d3d9" else (lambda k: f"GL_{k.upper()}")
@@ -235,7 +232,8 @@ class _Channels:
         self.d, self.s, self.t = d_columns, s_columns, target  # (U, 3, k), (U, 3), (N, 3)
 
     def _interp(self, values: np.ndarray) -> np.ndarray:
-        return np.einsum("nj,nj...->n...", self.weights, values[self.vertices])
+        w = self.weights.reshape(self.weights.shape + (1,) * (values.ndim - 1))
+        return sum(w[:, j] * values[self.vertices[:, j]] for j in range(3))
 
     def evaluate(self, x: np.ndarray, jacobian: bool = False):
         """Residual (N, 3) at coefficients `x` (3, k + 1); with the Jacobian (N, 3, k + 1)."""
@@ -305,9 +303,9 @@ def _fit_power(problem: _Problem, power: float, use_ambient: bool, previous=None
     channels = _Channels(problem.coverage, d, spec, problem.target)
     x0 = channels.linear_start()
     starts = [x0] + ([previous] if previous is not None else [])
-    for k in range(2, 13, 2):
-        starts.append(np.concatenate([x0[:, :-1], x0[:, -1:] * 2.0**-k], axis=1))
-        starts.append(x0 * 2.0 ** (-k / 2))
+    for k in (2, 4, 6, 8):  # the specular scaled down (a highlight that saturates), or all
+        starts.append(np.concatenate([x0[:, :-1], x0[:, -1:] * 4.0**-k / 4.0**-1], axis=1))
+    starts += [x0 * 0.5, x0 * 0.125]
     x, cost = channels.solve(starts)
     coefficients = np.zeros((3, 3))
     coefficients[:, 0], coefficients[:, 2] = x[:, 0], x[:, -1]
@@ -349,6 +347,28 @@ def _scene_lights(lights: Sequence, exposure: float, api: str) -> tuple[dict, ..
         d3d_light(light, scale=exposure) for light in lights if light.kind != "constant"
     )
     return records if api == "d3d9" else tuple(gl_light(r) for r in records)
+
+
+@dataclass(frozen=True)
+class _CameraKey:
+    origin: tuple
+    target: tuple
+    up: tuple
+    fov_x_deg: float
+
+
+def _camera_key(camera) -> _CameraKey:
+    return _CameraKey(
+        tuple(map(float, camera.origin)), tuple(map(float, camera.target)),
+        tuple(map(float, camera.up)), float(camera.fov_x_deg),
+    )  # fmt: skip
+
+
+@functools.lru_cache(maxsize=8)
+def _coverage(mesh: Mesh, camera: _CameraKey, resolution: tuple[int, int]) -> Coverage:
+    """`rasterize`, once per (mesh object, camera, resolution): the D3D9 and OpenGL fits of
+    every record in a scene see the same pixels."""
+    return rasterize(mesh, camera, resolution)
 
 
 def target_image(model_name: str, params: Mapping, coverage: Coverage, mesh: Mesh, lights):
@@ -395,7 +415,7 @@ def fit_fixed_function(
     check_api(api)
     model = get_model(model_name)
     p = model.validate(params)
-    coverage = rasterize(mesh, camera, resolution)
+    coverage = _coverage(mesh, _camera_key(camera), tuple(resolution))
     if not coverage.mask.any():
         raise InvalidParameterError("the scene's camera sees none of the mesh")
     target = target_image(model.name, p, coverage, mesh, lights)
@@ -422,8 +442,12 @@ def fit_fixed_function(
         mat = material(coefficients[:, 0], coefficients[:, 2], power, ambient=ca)
     else:
         mat = gl_material(coefficients[:, 0], coefficients[:, 2], power, ambient=ca)
-    diffuse, specular = lit_vertices(mesh, coverage.camera_position, mat, records, ambient, api)
-    drawn = draw_pixels(coverage, diffuse, specular, api=api)
+    used, local = coverage.restricted()  # only the vertices the pixels see are lit
+    diffuse, specular = lit_points(
+        mesh.positions[used], mesh.normals[used], coverage.camera_position, mat, records,
+        ambient, api,
+    )  # fmt: skip
+    drawn = draw_pixels(local, diffuse, specular, api=api)
     errors = image_errors(target, drawn, exposure)
     fit = FixedFunctionFit(
         api, mat, records, tuple(float(v) for v in ambient), exposure, exact, errors,

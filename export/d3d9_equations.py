@@ -25,6 +25,7 @@ Records are dicts shaped as the structs: colours ``{"r", "g", "b", "a"}``, vecto
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 
@@ -76,6 +77,7 @@ def d3d_spot_curve(theta: np.ndarray, theta_full: float, phi_full: float, fallof
     return np.where(rho > inner, 1.0, np.where(rho <= outer, 0.0, base**falloff))
 
 
+@functools.cache
 def best_spot_falloff(beam: float, cutoff: float) -> float:
     """Falloff making D3D9's cosine-space curve closest (L2 over solid angle) to Mitsuba's."""
     theta = np.linspace(beam, cutoff, 512)
@@ -94,6 +96,7 @@ def gl_spot_curve(theta: np.ndarray, cutoff: float, exponent: float) -> np.ndarr
     return np.where(theta <= cutoff, np.cos(theta) ** exponent, 0.0)
 
 
+@functools.cache
 def best_gl_spot_exponent(beam: float, cutoff: float) -> float:
     """GL_SPOT_EXPONENT in [0, 128] making cos^e inside the cutoff closest (L2 over solid
     angle, from the axis to the cutoff) to Mitsuba's curve."""

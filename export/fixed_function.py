@@ -152,6 +152,16 @@ class Coverage:
         column = 0 if check_api(api) == "d3d9" else 2
         return per_vertex[self.vertices[:, column]]
 
+    def restricted(self) -> tuple[np.ndarray, Coverage]:
+        """(used, coverage): the mesh vertices the pixels see, and this coverage with its
+        vertices indexed into them (to light only those)."""
+        used, index = np.unique(self.vertices, return_inverse=True)
+        local = Coverage(
+            self.mask, self.face, index.reshape(self.vertices.shape), self.weights,
+            self.camera_position,
+        )  # fmt: skip
+        return used, local
+
     def image(self, values: np.ndarray) -> np.ndarray:
         """(H, W, k) with `values` (N, k) at the covered pixels and 0 elsewhere."""
         out = np.zeros((*self.mask.shape, values.shape[-1]))
@@ -313,16 +323,22 @@ def material_colours(material: Mapping, api: str) -> dict[str, np.ndarray]:
     }
 
 
+def lit_points(
+    positions, normals, camera_position, material: Mapping, lights: Sequence[Mapping], ambient,
+    api: str,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """(diffuse, specular) (N, 3) at points with normals, before saturation (stage 1)."""
+    m = material_colours(material, api)
+    sums = light_sums(positions, normals, camera_position, lights, ambient, m["Power"], api)
+    diffuse = m["Ambient"] * sums.ambient + m["Diffuse"] * sums.diffuse + m["Emissive"]
+    return diffuse, m["Specular"] * sums.specular
+
+
 def lit_vertices(
     mesh: Mesh, camera_position, material: Mapping, lights: Sequence[Mapping], ambient, api: str
 ) -> tuple[np.ndarray, np.ndarray]:
     """(diffuse, specular) (V, 3) at the mesh's vertices, before saturation (stage 1)."""
-    m = material_colours(material, api)
-    sums = light_sums(
-        mesh.positions, mesh.normals, camera_position, lights, ambient, m["Power"], api
-    )
-    diffuse = m["Ambient"] * sums.ambient + m["Diffuse"] * sums.diffuse + m["Emissive"]
-    return diffuse, m["Specular"] * sums.specular
+    return lit_points(mesh.positions, mesh.normals, camera_position, material, lights, ambient, api)
 
 
 def draw_pixels(
