@@ -24,6 +24,7 @@ COMMANDS = (
     "synth",
     "fit",
     "fit-images",
+    "capture",
     "render",
     "export",
     "raster",

@@ -7,6 +7,14 @@ from __future__ import annotations
 from brdf.lazy_names import package_names
 
 _SOURCES: dict[str, tuple[str, ...]] = {
+    "light_stage": (
+        "LAYOUTS",
+        "SHAPES",
+        "Capture",
+        "CaptureSettings",
+        "capture",
+        "light_positions",
+    ),
     "catalog": ("SV_MATERIALS", "SVMaterial", "get_sv_material"),
     "plugin": ("register_svbrdf_plugins", "sv_plugin_name", "textured_bsdf_dict"),
     "textures": ("SVMaps", "material_maps"),
