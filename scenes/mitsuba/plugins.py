@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from brdf.errors import DataFormatError
+from brdf.errors import DataFormatError, InvalidParameterError
 from brdf.merl import MERL_SHAPE
 from brdf.registry import MODELS, get_model
 
@@ -53,13 +53,23 @@ def plugin_name(model_name: str) -> str:
     return "brdf_" + get_model(model_name).name.replace("-", "_")
 
 
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
 def model_bsdf_dict(model_name: str, params: Mapping[str, object]) -> dict:
-    """Mitsuba BSDF dict of `model_name` with `params` (validated; RGB as lists of 3 floats)."""
+    """Mitsuba BSDF dict of `model_name` with `params` (validated; RGB as lists of 3 floats).
+
+    A value beyond float32's range (Mitsuba's CPU variant renders in float32) is refused."""
     model = get_model(model_name)
     checked = model.validate(params)
     bsdf: dict = {"type": plugin_name(model.name)}
     for p in model.parameters:
         value = checked[p.name]
+        if np.any(np.abs(value) > FLOAT32_MAX):
+            raise InvalidParameterError(
+                f"model {model.name!r}: {p.name}={np.asarray(value).tolist()} is beyond "
+                f"float32's range ({FLOAT32_MAX:.4g}), the precision Mitsuba renders in"
+            )
         bsdf[p.name] = [float(v) for v in value] if p.colour else float(value)
     return bsdf
 
@@ -79,6 +89,32 @@ def table_bsdf_dict(table) -> dict:
     clean = np.where(np.isnan(values) | (values < 0), 0.0, values).astype(np.float32)
     mi = load_mitsuba()
     return {"type": TABLE_PLUGIN, "values": mi.TensorXf(clean.reshape(-1, 3))}
+
+
+def property_value(model_name: str, name: str, value, colour: bool):
+    """A plugin parameter from Mitsuba's property: for an RGB parameter a number (every
+    channel, as Mitsuba's own plugins take it), three numbers or an ``rgb`` colour; for a
+    scalar one a number. `InvalidParameterError` naming the plugin and parameter otherwise
+    (Mitsuba reports it after "failed to instantiate")."""
+    plugin = plugin_name(model_name)
+    if isinstance(value, bool) or isinstance(value, str):
+        raise InvalidParameterError(f"{plugin}: {name} must be a number, got {value!r}")
+    if isinstance(value, int | float):
+        return [float(value)] * 3 if colour else float(value)
+    try:
+        values = [float(v) for v in value]
+    except (TypeError, ValueError):
+        kind = type(value).__name__
+        raise InvalidParameterError(
+            f"{plugin}: {name} must be {'a number or an RGB colour' if colour else 'a number'} "
+            f"(a constant: the plugin takes no texture), got a {kind}"
+        ) from None
+    if not colour or len(values) != 3:
+        raise InvalidParameterError(
+            f"{plugin}: {name} must be {'one or three numbers' if colour else 'a number'}, "
+            f"got {len(values)} numbers"
+        )
+    return values
 
 
 @dataclass(frozen=True)
@@ -179,10 +215,8 @@ def _plugin_classes():
             for p in self.model.parameters:
                 if p.name not in props:
                     raw[p.name] = self.model.default_params()[p.name]
-                elif p.colour:
-                    raw[p.name] = [float(v) for v in props[p.name]]
                 else:
-                    raw[p.name] = float(props[p.name])
+                    raw[p.name] = property_value(model_name, p.name, props[p.name], p.colour)
             checked = self.model.validate(raw)
             self.params = {
                 p.name: mi.Color3f(*(float(v) for v in checked[p.name]))
@@ -287,7 +321,14 @@ def _plugin_classes():
         def to_string(self):
             return "merl_table[1458000 cells]"
 
-    return AnalyticBSDF, TableBSDF
+    return AnalyticBSDF, TableBSDF, PluginBSDF
+
+
+def plugin_base():
+    """The plugins' shared base class (a `mi.BSDF`): a subclass defines ``eval_pdf`` and
+    ``sample``, and gets ``eval``, ``pdf`` and ``sampled`` (the sample record of a drawn
+    direction); for plugins of other modules (`scenes.svbrdf.plugin`)."""
+    return _plugin_classes()[2]
 
 
 def merl_index(mi, wi, wo):
@@ -329,7 +370,7 @@ def merl_index(mi, wi, wo):
 @functools.cache
 def _register_once() -> tuple[str, ...]:
     mi = load_mitsuba()
-    analytic, table = _plugin_classes()
+    analytic, table, _ = _plugin_classes()
     missing = [name for name in MODELS if name not in TWINS]
     if missing:
         raise NotImplementedError(f"no Dr.Jit twin for model(s) {', '.join(missing)}")
