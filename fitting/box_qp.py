@@ -51,11 +51,36 @@ class Layout:
 
     colour: tuple[bool, ...]
     upper: tuple[float, ...]
+    rows: tuple[tuple[float, ...], ...] = ()
+    """Further constraints row . y_c >= 0 on each channel's coefficients (a polyhedral cone:
+    `ggx-f82`'s F82 <= 1 couples three of them); only without a grey coefficient."""
 
     def __post_init__(self) -> None:
         grey = [j for j, c in enumerate(self.colour) if not c]
         if len(grey) > 1 or any(math.isfinite(self.upper[j]) for j in grey):
             raise ValueError("at most one grey linear coefficient, unbounded above")
+        if self.rows and grey:
+            raise ValueError("constraint rows only without a grey coefficient")
+
+    def constraints(self) -> tuple[np.ndarray, np.ndarray]:
+        """(C (R, k'), d (R,)): every constraint C y_c >= d of a channel's coefficients: the
+        lower bounds, the finite upper bounds, the rows."""
+        k = len(self.colour_index)
+        rows, bounds = [np.eye(k)[j] for j in range(k)], [0.0] * k
+        for j, index in enumerate(self.colour_index):
+            if math.isfinite(self.upper[index]):
+                rows.append(-np.eye(k)[j])
+                bounds.append(-self.upper[index])
+        rows += [np.asarray(r, dtype=np.float64) for r in self.rows]
+        bounds += [0.0] * len(self.rows)
+        return np.stack(rows), np.asarray(bounds)
+
+    def active_sets(self) -> np.ndarray:
+        """(P, R) candidate sets of active constraints (`constraints`), at most k' each,
+        smallest first (the empty set first)."""
+        r, k = len(self.constraints()[1]), len(self.colour_index)
+        sets = [s for size in range(k + 1) for s in itertools.combinations(range(r), size)]
+        return np.array([[i in s for i in range(r)] for s in sets], dtype=bool)
 
     @property
     def k(self) -> int:
@@ -164,10 +189,45 @@ def _pattern_arrays(layout: Layout, dtype):
     return jnp.asarray(states == 1), jnp.asarray(held, dtype), upper
 
 
+def _kkt_solve(layout: Layout, a, beta, active):
+    """y minimising y^T A y - 2 beta.y with the constraints `active` (..., R) held as
+    equalities (`Layout.constraints`), batched over the leading axes of `beta` and `active`
+    (inactive ones carry a zero multiplier)."""
+    c_np, d_np = layout.constraints()
+    c, d = jnp.asarray(c_np, a.dtype), jnp.asarray(d_np, a.dtype)
+    k, r = c.shape[1], c.shape[0]
+    shape = jnp.broadcast_shapes(beta.shape[:-1], active.shape[:-1])
+    active = jnp.broadcast_to(active, (*shape, r))
+    on = active.astype(a.dtype)
+    top = jnp.concatenate([jnp.broadcast_to(2.0 * a, (*shape, k, k)),
+                           c.T * on[..., None, :]], -1)  # fmt: skip
+    bottom = jnp.concatenate(
+        [c * on[..., :, None], jnp.eye(r, dtype=a.dtype) * (1.0 - on)[..., None, :]], -1
+    )
+    system = jnp.concatenate([top, bottom], -2)
+    rhs = jnp.concatenate([jnp.broadcast_to(2.0 * beta, (*shape, k)), d * on], -1)
+    return jnp.linalg.solve(system, rhs[..., None])[..., :k, 0]
+
+
+def _search_active(layout: Layout, bl: Blocks):
+    """`search_pattern` of a layout with constraint rows: each channel's best feasible
+    candidate over its active sets."""
+    c, d = (jnp.asarray(x, bl.a.dtype) for x in layout.constraints())
+    sets = jnp.asarray(layout.active_sets())
+    y = _kkt_solve(layout, bl.a, bl.beta[:, None, :], sets[None])  # (3, P, k')
+    tolerance = 1e-12 * (1.0 + jnp.max(jnp.abs(bl.beta)))
+    feasible = jnp.all(y @ c.T >= d - tolerance, axis=-1) & jnp.all(jnp.isfinite(y), axis=-1)
+    loss = jnp.einsum("cpi,ij,cpj->cp", y, bl.a, y) - 2.0 * jnp.einsum("cpi,ci->cp", y, bl.beta)
+    return jnp.argmin(jnp.where(feasible, loss, jnp.inf), axis=1), jnp.asarray(False)
+
+
 def search_pattern(layout: Layout, bl: Blocks):
     """The exact solution's pattern: (index of each channel's colour pattern (3,) into
-    `Layout.patterns`, whether t is free); not differentiated."""
+    `Layout.patterns` (with constraint rows: into `Layout.active_sets`), whether t is
+    free); not differentiated."""
     bl = jax.tree_util.tree_map(jax.lax.stop_gradient, bl)
+    if layout.rows:
+        return _search_active(layout, bl)
     free, held, upper = _pattern_arrays(layout, bl.a.dtype)  # (P, k')
     bound = jnp.asarray(np.where(np.isfinite(upper), upper, np.inf), bl.a.dtype)
     tolerance = 1e-12 * (1.0 + jnp.max(jnp.abs(bl.beta)))
@@ -210,6 +270,10 @@ def search_pattern(layout: Layout, bl: Blocks):
 def solution(layout: Layout, bl: Blocks, pattern):
     """(y (3, k'), t) of `pattern` (`search_pattern`): differentiable in the blocks."""
     choice, t_free = pattern
+    if layout.rows:
+        return _kkt_solve(layout, bl.a, bl.beta, jnp.asarray(layout.active_sets())[choice]), (
+            jnp.zeros((), bl.a.dtype)
+        )
     free_all, held_all, _ = _pattern_arrays(layout, bl.a.dtype)
     free, held = free_all[choice], held_all[choice]  # (3, k')
     r, _ = _held_solve(bl.a, bl.beta, free, held)
@@ -245,8 +309,6 @@ def loss_derivatives(layout: Layout, blocks_of, s):
     pattern = search_pattern(layout, blocks_of(s))
     y, t = solution(layout, blocks_of(s), pattern)
     choice, t_free = pattern
-    free_all, _, _ = _pattern_arrays(layout, s.dtype)
-    free = jnp.concatenate([free_all[choice].reshape(-1), t_free[None]])
 
     def loss(v, s):
         y = v[: CHANNELS * k_colour].reshape(CHANNELS, k_colour)
@@ -255,7 +317,25 @@ def loss_derivatives(layout: Layout, blocks_of, s):
     v = jnp.concatenate([y.reshape(-1), t[None]])
     value, gradient = jax.value_and_grad(loss, argnums=1)(v, s)
     curvature = jax.hessian(loss, argnums=0)(v, s)
-    cross = jnp.where(free[:, None], jax.jacfwd(jax.grad(loss, argnums=0), argnums=1)(v, s), 0.0)
+    cross = jax.jacfwd(jax.grad(loss, argnums=0), argnums=1)(v, s)
+    if layout.rows:  # the active constraints held: the Hessian on their null space (KKT)
+        c = jnp.asarray(layout.constraints()[0], s.dtype)
+        active = jnp.asarray(layout.active_sets())[choice].astype(s.dtype)  # (3, R)
+        n, r = len(v), c.shape[0]
+        rows = jnp.zeros((CHANNELS * r, n), s.dtype)
+        for channel in range(CHANNELS):  # channel c's constraints on its coefficients
+            block = c * active[channel][:, None]
+            rows = rows.at[channel * r : (channel + 1) * r,
+                           channel * k_colour : (channel + 1) * k_colour].set(block)  # fmt: skip
+        inactive = jnp.diag(1.0 - active.reshape(-1))
+        grey = jnp.zeros((n,), s.dtype).at[-1].set(1.0)  # t (absent): held at 0
+        system = jnp.block([[curvature + jnp.diag(grey), rows.T], [rows, inactive]])
+        right = jnp.concatenate([cross.at[-1].set(0.0), jnp.zeros((CHANNELS * r, len(s)), s.dtype)])
+        hessian = -right.T @ jnp.linalg.solve(system, right)
+        return value, gradient, hessian, (y, t)
+    free_all, _, _ = _pattern_arrays(layout, s.dtype)
+    free = jnp.concatenate([free_all[choice].reshape(-1), t_free[None]])
+    cross = jnp.where(free[:, None], cross, 0.0)
     system = jnp.where(free[:, None] & free[None, :], curvature, jnp.eye(len(v), dtype=s.dtype))
     hessian = -cross.T @ jnp.linalg.solve(system, cross)
     return value, gradient, hessian, (y, t)

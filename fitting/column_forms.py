@@ -10,6 +10,12 @@ w = (1 - wo.h)^5, V(alpha) = D G2 / (4 cos_i cos_o) the GGX lobe of `brdf.microf
 - `ggx-two-lobe`: those three plus the coat's column F_c V(alpha_c), F_c = 0.04 + 0.96 w,
   whose coefficient `coat` is one grey value for the three channels; shape: roughness,
   coat_roughness.
+- `ggx-f82`: Schlick's F with MaterialX's F82 tint, F = S(mu) - (1 - F82) S(mu_bar) k(mu),
+  S = F0 + (1 - F0) w, k = mu (1 - mu)^6 / (mu_bar (1 - mu_bar)^6), mu = wo.h, mu_bar = 1/7.
+  ks F = p + q w - r k with p = ks F0, q = ks (1 - F0), r = (1 - F82) ks S(mu_bar) =
+  (1 - F82)(p + w_bar q): columns (1/pi, V, w V, -k V) with kd, p, q, r >= 0 and F82 <= 1
+  as r <= p + w_bar q (w_bar = (1 - mu_bar)^5), a cone, not a box (`box_qp.Layout.rows`).
+  So all of ks, F0 and F82 come in closed form, and only the roughness is searched.
 - `gltf` (Appendix B): with F_d = 0.04 + 0.96 w and m = metallic,
   f = base_color A + O,  A = (1 - m)(1 - F_d)/pi + m (1 - w) V,  O = ((1 - m) F_d + m w) V,
   base_color in [0, 1] per channel; shape: metallic, roughness (alpha = roughness^2).
@@ -65,6 +71,36 @@ def ggx_columns(shape: Mapping, f: Mapping) -> tuple:
 def ggx_two_lobe_columns(shape: Mapping, f: Mapping) -> tuple:
     coat = ggx_lobe(shape["coat_roughness"], f) * (COAT_F0 + (1.0 - COAT_F0) * f["schlick"])
     return (*ggx_columns(shape, f), coat)
+
+
+F82_MU_BAR = 1.0 / 7.0
+F82_W_BAR = (1.0 - F82_MU_BAR) ** 5
+F82_NORM = F82_MU_BAR * (1.0 - F82_MU_BAR) ** 6
+
+
+def f82_weight(wo_h):
+    """k(mu) = mu (1 - mu)^6 / (mu_bar (1 - mu_bar)^6) of mu = wo.h (numpy or JAX)."""
+    return wo_h * (1.0 - wo_h) ** 6 / F82_NORM
+
+
+def ggx_f82_columns(shape: Mapping, f: Mapping) -> tuple:
+    kd, v, wv = ggx_columns(shape, f)
+    return (kd, v, wv, v * (-f["f82"]))
+
+
+def ggx_f82_params(x: tuple) -> dict:
+    """kd, ks, f0 and f82 of (kd, p, q, r): ks = p + q, f0 = p / ks, f82 = 1 - r / (p +
+    w_bar q) (f0 0.5 and f82 1 where the lobe is 0: undetermined)."""
+    params = _split_params(x)
+    tint = x[1] + F82_W_BAR * x[2]
+    ok = tint > 0
+    params["f82"] = jnp.where(ok, 1.0 - x[3] / jnp.where(ok, tint, 1.0), 1.0)
+    return params
+
+
+def ggx_f82_coefficients(params: Mapping) -> tuple:
+    p, q = params["ks"] * params["f0"], params["ks"] * (1.0 - params["f0"])
+    return params["kd"], p, q, (1.0 - params["f82"]) * (p + F82_W_BAR * q)
 
 
 def _gltf_base(shape: Mapping, f: Mapping) -> tuple:
@@ -128,6 +164,8 @@ def base_color_coefficients(params: Mapping) -> tuple:
 
 ALBEDOS = Layout((True, True, True), (UNBOUNDED,) * 3)
 """kd, ks f0, ks (1 - f0): RGB, >= 0."""
+ALBEDOS_AND_TINT = Layout((True,) * 4, (UNBOUNDED,) * 4, rows=((0.0, 1.0, F82_W_BAR, -1.0),))
+"""kd, p = ks f0, q = ks (1 - f0), r = (1 - F82) ks S(mu_bar): RGB, >= 0, r <= p + w_bar q."""
 ALBEDOS_AND_COAT = Layout((True, True, True, False), (UNBOUNDED,) * 4)
 """kd, ks f0, ks (1 - f0) (RGB) and the grey coat weight, >= 0."""
 BASE_COLOR = Layout((True,), (1.0,))

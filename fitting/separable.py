@@ -89,6 +89,12 @@ def _power_lobe(log_x: jnp.ndarray, positive: jnp.ndarray, n: jnp.ndarray) -> jn
     return jnp.where(positive, jnp.exp(n * log_x), 0.0)
 
 
+def _ggx_f82_features(wi: np.ndarray, wo: np.ndarray) -> dict[str, np.ndarray]:
+    _, wo_h = _half_terms(wi, wo)
+    mu = np.clip(np.maximum(wo_h, COS_FLOOR), 0.0, 1.0)
+    return {**_ggx_features(wi, wo), "f82": cf.f82_weight(mu)}
+
+
 def _no_features(wi: np.ndarray, wo: np.ndarray) -> dict[str, np.ndarray]:
     return {}
 
@@ -204,6 +210,11 @@ SEPARABLE_FORMS: Mapping[str, SeparableForm] = MappingProxyType(
         "ggx": SeparableForm(
             "ggx", ("roughness",), _ggx_features, None, columns=cf.ggx_columns,
             layout=cf.ALBEDOS, to_params=cf.ggx_params, from_params=cf.split_coefficients, symmetric=True,
+        ),
+        "ggx-f82": SeparableForm(
+            "ggx-f82", ("roughness",), _ggx_f82_features, None, columns=cf.ggx_f82_columns,
+            layout=cf.ALBEDOS_AND_TINT, to_params=cf.ggx_f82_params,
+            from_params=cf.ggx_f82_coefficients, symmetric=True,
         ),
         "gltf": SeparableForm(
             "gltf", ("metallic", "roughness"), _ggx_features, None, columns=cf.gltf_columns,

@@ -11,13 +11,18 @@ from scipy.optimize import lsq_linear
 
 from brdf import get_model
 from fitting import box_qp, column_sums, jets
-from fitting.column_forms import ALBEDOS, ALBEDOS_AND_COAT, BASE_COLOR
+from fitting.column_forms import ALBEDOS, ALBEDOS_AND_COAT, ALBEDOS_AND_TINT, BASE_COLOR
 from fitting.problem import Problem
 from fitting.separable import SEPARABLE_FORMS
 from fitting.solvers import SolverConfig
 from fitting.transforms import model_transforms
 
-LAYOUTS = [(ALBEDOS, False), (BASE_COLOR, True), (ALBEDOS_AND_COAT, False)]
+LAYOUTS = [
+    (ALBEDOS, False),
+    (BASE_COLOR, True),
+    (ALBEDOS_AND_COAT, False),
+    (ALBEDOS_AND_TINT, False),
+]
 
 
 def _problem(layout, offset, rng, n=40, collinear=False):
@@ -32,7 +37,26 @@ def _problem(layout, offset, rng, n=40, collinear=False):
 
 def _reference(layout, offset, columns, targets) -> float:
     """The bounded optimum's loss by scipy's exact bounded-variable least squares, all
-    channels in one problem (a grey coefficient shared by them)."""
+    channels in one problem (a grey coefficient shared by them); with constraint rows, by
+    SLSQP per channel from several starts."""
+    if layout.rows:
+        from scipy.optimize import minimize
+
+        c, d = layout.constraints()
+        total = 0.0
+        for channel in range(3):
+
+            def f(x, t=targets[channel]):
+                return float(np.sum((t - x @ columns) ** 2))
+
+            best = min(
+                (minimize(f, x0, method="SLSQP", constraints=[{"type": "ineq", "fun": lambda x: c @ x - d}],
+                          options={"ftol": 1e-15, "maxiter": 2000})
+                 for x0 in np.random.default_rng(channel).uniform(0, 1, (6, layout.k))),
+                key=lambda r: r.fun,
+            )  # fmt: skip
+            total += best.fun
+        return total
     k, n = layout.k, columns.shape[1]
     rows, lower, upper = [], [], []
     for j, colour in enumerate(layout.colour):
@@ -60,10 +84,14 @@ def test_bounded_least_squares_is_exact_and_feasible(layout, offset):
             loss, y, t = solve(columns @ columns.T, targets @ columns.T)
             x = np.stack([np.asarray(c) for c in layout.coefficients(y, t)], 1)  # (3, k)
             assert np.all(x >= -1e-12) and np.all(x <= np.array(layout.upper) + 1e-12)
+            if layout.rows:  # the cone's further constraints
+                assert np.all(x @ np.array(layout.rows).T >= -1e-10)
             full = np.concatenate([x, np.ones((3, 1))], 1) if offset else x
             direct = float(np.sum((targets - full @ columns) ** 2))
             assert float(loss) + float(np.sum(targets**2)) == pytest.approx(direct, rel=1e-10)
-            assert direct == pytest.approx(_reference(layout, offset, columns, targets), rel=1e-9)
+            reference = _reference(layout, offset, columns, targets)
+            assert direct <= reference * (1 + 1e-9) + 1e-12
+            assert direct == pytest.approx(reference, rel=1e-6 if layout.rows else 1e-9)
 
 
 @pytest.mark.parametrize("layout,offset", LAYOUTS)
