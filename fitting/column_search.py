@@ -16,6 +16,7 @@ compiles and memoises them (`fitting.compiled`).
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Mapping
 
@@ -39,6 +40,12 @@ def pass_kernel(u, chunk: dict, problem: Problem):
     """(S, S_u, S_uu) of one chunk of rows at the shape u (`column_sums.column_sums`)."""
     transforms = model_transforms(problem.model)
     return column_sums.column_sums(problem, transforms, chunk, 2)(u)
+
+
+def sums_kernel(u, chunk: dict, problem: Problem):
+    """S of one chunk of rows at the shape u, without derivatives (the grid starts)."""
+    transforms = model_transforms(problem.model)
+    return column_sums.column_sums(problem, transforms, chunk, 0)(u)[0]
 
 
 def loss_kernel(point: dict, data: dict, problem: Problem):
@@ -88,6 +95,48 @@ def chunks(arrays: Mapping) -> list[dict]:
     ]
 
 
+GRID_ALPHA = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.35, 0.6, 1.0)
+"""GGX alpha of the grid starts' lobes (glTF's perceptual roughness: their square roots)."""
+GRID_STARTS = 3
+
+
+def grid_starts(problem: Problem, start: Mapping, arrays: Mapping, run: Callable) -> list[dict]:
+    """Up to GRID_STARTS starts from a grid over the searched roughnesses (GRID_ALPHA each;
+    the other searched parameters as in `start`): the grid's local minima of the projected
+    loss on `arrays` (no neighbour along an axis lower), lowest first: starts in the other
+    basins of a loss with several minima (two lobes, a base under a coat)."""
+    names = problem.search_names
+    rough = [n for n in names if "roughness" in n]
+    if not rough:
+        return []
+    gltf = problem.model.name.startswith("gltf")
+    values = [math.sqrt(a) if gltf else a for a in GRID_ALPHA]
+    transforms = model_transforms(problem.model)
+    energy = {"energy": np.asarray(arrays["energy"])}
+    pieces = chunks(arrays)
+    grid = np.full((len(values),) * len(rough), np.inf)
+    for index in itertools.product(range(len(values)), repeat=len(rough)):
+        point = tuple(values[i] for i in index)
+        params = {**{n: np.asarray(start[n], dtype=np.float64) for n in names},
+                  **dict(zip(rough, (np.asarray(v) for v in point), strict=True))}  # fmt: skip
+        u = np.array([transforms[n].to_unconstrained(params[n]) for n in names],
+                     dtype=np.asarray(arrays["s2"]).dtype)  # fmt: skip
+        s = sum(run("column-sums", problem, u, chunk) for chunk in pieces)
+        k = len(u)
+        point = {"s": s, "s_u": np.zeros((len(s), k)), "s_uu": np.zeros((len(s), k, k)), "u": u}
+        grid[index] = float(run("column-loss", problem, point, energy)["value"])
+    minima = []
+    for index in itertools.product(range(len(values)), repeat=len(rough)):
+        neighbours = [grid[index[:a] + (index[a] + d,) + index[a + 1 :]]
+                      for a in range(len(rough)) for d in (-1, 1)
+                      if 0 <= index[a] + d < len(values)]  # fmt: skip
+        if np.isfinite(grid[index]) and all(grid[index] <= v for v in neighbours):
+            minima.append((grid[index], tuple(values[i] for i in index)))
+    minima.sort(key=lambda item: item[0])
+    return [{**start, **dict(zip(rough, (np.asarray(v) for v in point), strict=True))}
+            for _, point in minima[:GRID_STARTS]]  # fmt: skip
+
+
 def column_newton(problem: Problem, u0: Mapping, arrays: Mapping, run: Callable) -> dict:
     """The search from `u0` (unconstrained shape), with the outputs of `fitting.newton`'s
     compiled search (u, params, loss, rmse, relative_error, steps, result)."""
@@ -131,11 +180,15 @@ def column_newton(problem: Problem, u0: Mapping, arrays: Mapping, run: Callable)
 
 
 def trust_step(gradient: np.ndarray, hessian: np.ndarray, radius: float):
-    """(step, interior) minimising the quadratic model g.s + s.H.s / 2 within |s| <= radius
-    (numpy, p <= 4): the Newton step where H is positive definite and that step is inside,
-    else the step of H + sigma I with sigma >= max(0, -min eigenvalue) found by bisection so
-    that |s| = radius (the nearly flat directions a shape on its bound leaves take at most
-    the radius)."""
+    """(step, interior): the Newton step of the quadratic model g.s + s.H.s / 2 where H is
+    positive definite and that step is within the radius; where H is not, the step of
+    H + sigma I with sigma twice the most negative eigenvalue's size (its curvature taken as
+    positive, as large) when that is within the radius; else the step of H + sigma I with
+    the larger sigma found by bisection so that |s| = radius (the nearly flat directions a
+    shape on its bound leaves take at most the radius). Where the gradient has no part
+    along a negative curvature (a parameter at a bound through its sine transform, whose
+    slope is 0 there, where the loss falls inwards), the step goes on along it to the
+    radius (More and Sorensen's hard case). numpy, p <= 4."""
     eigenvalues, vectors = np.linalg.eigh(hessian)
     projected = vectors.T @ gradient
     scale = float(np.max(np.abs(eigenvalues))) or 1.0
@@ -143,13 +196,25 @@ def trust_step(gradient: np.ndarray, hessian: np.ndarray, radius: float):
     def step(sigma):
         return -vectors @ (projected / np.maximum(eigenvalues + sigma, 1e-14 * scale))
 
-    low = max(0.0, -float(np.min(eigenvalues)))
-    if low == 0.0 and float(np.min(eigenvalues)) > 1e-12 * scale:
+    smallest = float(np.min(eigenvalues))
+    if smallest > 1e-12 * scale:
         newton = step(0.0)
         if np.linalg.norm(newton) <= radius:
             return newton, True
-    if np.linalg.norm(step(low)) <= radius:  # the "hard case": no sigma reaches the radius
-        return step(low), False
+        low = 0.0
+    else:  # not positive definite: curvature -smallest taken as +smallest's size
+        low = -2.0 * smallest
+        damped = step(low)
+        length = float(np.linalg.norm(damped))
+        direction = vectors[:, int(np.argmin(eigenvalues))]
+        if length <= radius and abs(float(gradient @ direction)) <= 1e-12 * scale * radius:
+            # The gradient has no part along the most negative curvature (a parameter at a
+            # bound through its sine transform, where the loss falls inwards): go on along it.
+            if gradient @ direction > 0:
+                direction = -direction
+            return damped + math.sqrt(max(radius**2 - length**2, 0.0)) * direction, False
+        if length <= radius:
+            return damped, False
     high = low + float(np.linalg.norm(gradient)) / radius + scale
     for _ in range(60):  # |s(sigma)| falls as sigma grows
         middle = 0.5 * (low + high)

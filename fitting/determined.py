@@ -10,10 +10,10 @@ gives ks 0.15 with f0 0.23).
 `resolve_split` measures it at the fitted shape from the Gram matrix G of the linear columns
 (a/pi, a L, a w L, and a coat's): conditional on the shape, the coefficients' covariance is
 s^2 G^-1 with s^2 = loss / (3 n - k), and f0 = p / (p + q) gets its standard error by the
-delta method. A statistical error does not see what decides the split where the model fits
-noiseless data closely (a residual at the level of the model's own error moves f0 350
-times), so the ridge's flatness is measured too: the loss with f0 at either end of its
-range, kd and ks re-solved. Where the split is undetermined the fit is re-solved at
+delta method, reported beside; what decides is the ridge's flatness (a statistical error
+does not see that noiseless data the model fits closely leave f0 free to move 350 times
+along it): the loss with f0 at either end of its range, kd and ks re-solved. Where the
+split is undetermined the fit is re-solved at
 the physically plausible point of the ridge, f0 = DIELECTRIC_F0 (index 1.5) where
 p <= DIELECTRIC_F0 and else f0 = p (ks = 1, the largest specular albedo, a metal), kd and ks
 in closed form at that f0 (a coat keeps its fitted weight: the split does not move it), and
@@ -27,12 +27,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
-SPLIT_SE = 0.25
-"""f0 is undetermined when its standard error exceeds this (f0 is in [0, 1])."""
-RIDGE_RELATIVE = 0.1
-RIDGE_ABSOLUTE = 0.002
+RIDGE = 0.002
 """f0 is undetermined when moving it to 0.04 or 1 raises the fit's relative error by at
-most RIDGE_RELATIVE of itself or RIDGE_ABSOLUTE (0.2 %), whichever is larger."""
+most this (0.2 %, a tenth of what the classic models leave on smooth catalog materials)."""
 DIELECTRIC_F0 = 0.04
 SPLIT_MODELS = ("torrance-sparrow", "ggx", "ggx-two-lobe")
 
@@ -49,8 +46,7 @@ def split_sums(problem, params: Mapping, u: Mapping, arrays: Mapping, run):
 
     if problem.form.is_columns:
         vector = np.array([np.asarray(u[n]) for n in problem.search_names])
-        s = sum(run("column-pass", problem, vector, chunk)[0]
-                for chunk in column_search.chunks(arrays))  # fmt: skip
+        s = sum(run("column-sums", problem, vector, chunk) for chunk in column_search.chunks(arrays))
         with jax.enable_x64(True):
             gram, h = column_sums.unpack_sums(jax.numpy.asarray(s), problem.form.n_columns)
             return np.asarray(gram), np.asarray(h)
@@ -103,10 +99,11 @@ def resolve_split(model_name: str, params: Mapping, gram: np.ndarray, h: np.ndar
     at the fitted shape and their products with each channel's targets; `energy`: the
     targets' sum of squares; `loss`: the fit's.
 
-    Undetermined: f0's standard error exceeds SPLIT_SE (noisy data), or the ridge is flat
-    (data the model fits closely: moving f0 to either end of its range, 0.04 or 1, with kd
-    and ks re-solved, raises the relative error by at most RIDGE_RELATIVE of itself or
-    RIDGE_ABSOLUTE, whichever is larger)."""
+    Undetermined: the ridge is flat, moving f0 to either end of its range (0.04 or 1, kd
+    and ks re-solved) raises the relative error by at most RIDGE. (A standard error alone
+    misleads both ways: noiseless data the model fits closely give a small one however
+    far along the ridge the fit stops, and two lobes of one width a large one however
+    steep the ridge; it is reported beside.)"""
     ks = np.broadcast_to(np.asarray(params["ks"], dtype=np.float64), (3,))
     f0 = np.broadcast_to(np.asarray(params["f0"], dtype=np.float64), (3,))
     p, q = ks * f0, ks * (1.0 - f0)
@@ -124,8 +121,8 @@ def resolve_split(model_name: str, params: Mapping, gram: np.ndarray, h: np.ndar
 
     ends = [_at_f0(np.full(3, end), params, gram, h, energy)[2] for end in (DIELECTRIC_F0, 1.0)]
     rise = max(relative(v) for v in ends) - relative(loss)
-    flat = rise <= max(RIDGE_RELATIVE * relative(loss), RIDGE_ABSOLUTE)
-    if not (se_f0 > SPLIT_SE or flat):
+    flat = rise <= RIDGE
+    if not flat:
         return None
     reflectance = np.full(3, float(np.max(p))) if model_name == "torrance-sparrow" else p
     chosen = np.clip(np.maximum(reflectance, DIELECTRIC_F0), 0.0, 1.0)
@@ -133,10 +130,10 @@ def resolve_split(model_name: str, params: Mapping, gram: np.ndarray, h: np.ndar
     out = dict(params)
     out["kd"], out["ks"] = kd, ks_new
     out["f0"] = float(chosen[0]) if model_name == "torrance-sparrow" else chosen
-    why = (f"its standard error is {se_f0:.2g}" if se_f0 > SPLIT_SE else
-           f"moving it across its range raises the relative error by {rise:.2%} at most")  # fmt: skip
     note = (
-        f"f0 not determined by the data ({why}: no grazing pairs separate ks from f0); "
+        f"f0 not determined by the data (moving it across its range raises the relative "
+        f"error by {rise:.2%} at most, standard error {se_f0:.2g}: no grazing pairs separate "
+        "ks from f0); "
         "the data determine the specular reflectance at normal incidence ks f0 = ("
         + ", ".join(f"{x:.3g}" for x in p)
         + ") +- ("

@@ -44,7 +44,7 @@ from .problem import Problem
 from .result import FitResult, SolveOutcome, fit_status, public_value
 from .separable import SEPARABLE_FORMS
 from .solve import solve_kernel, solve_outcome, standard_errors_kernel
-from .starts import init_step, initial_params, random_start, two_lobe_starts
+from .starts import init_step, initial_params, random_start, thin_coat_start, two_lobe_starts
 from .transforms import model_transforms
 
 AGREEMENT_RTOL = 1e-4
@@ -88,6 +88,7 @@ KERNELS: Mapping[str, tuple[Callable, tuple]] = {
     "newton": (newton_solve, ()),
     "se": (standard_errors_kernel, ()),
     "column-pass": (column_search.pass_kernel, LEGACY_EMITTERS),
+    "column-sums": (column_search.sums_kernel, LEGACY_EMITTERS),
     "column-loss": (column_search.loss_kernel, QUICK),
     "column-residual": (column_search.residual_kernel, LEGACY_EMITTERS),
 }
@@ -140,6 +141,8 @@ def _starts(model: BRDFModel, rows: FitRows, first: Problem, options: FitOptions
     seeded = [random_start(model, names, base, rng) for _ in range(options.restarts)]
     if model.name == "ggx-two-lobe":  # a sharp coat over the measured lobe, or it as the coat
         return [*two_lobe_starts(base), base, *seeded]
+    if model.name == "gltf-clearcoat":  # also: a thin, sharper coat over the measured lobe
+        return [base, thin_coat_start(base), *seeded]
     return [base, *seeded]
 
 
@@ -252,7 +255,10 @@ def _fit_rows(
     prepare_s = rows_s + time.perf_counter() - t_arrays
     floor = (1e-12 if options.x64 else 1e-6) * rows.energy
     runs: list[_StartRun] = []
-    for start in _starts(model, rows, stages[0], options):
+    starts = _starts(model, rows, stages[0], options)
+    if stages[0].projection and stages[0].form.is_columns and len(starts) > 1:
+        starts += column_search.grid_starts(stages[0], starts[0], search_arrays[0], runner)
+    for start in starts:
         best_loss = min((r.loss for r in runs if math.isfinite(r.loss)), default=math.inf)
         runs.append(_run_start(start, stages, search_arrays, dtype, runner, floor, best_loss))
     best, agreed = _best(runs, floor)

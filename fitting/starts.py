@@ -143,6 +143,15 @@ def two_lobe_starts(one_lobe: Mapping) -> list[dict[str, np.ndarray]]:
     return [sharp_coat, wide_base]
 
 
+def thin_coat_start(start: Mapping) -> dict[str, np.ndarray]:
+    """A gltf-clearcoat start with the measured lobe as the base (the data-driven start's
+    coat roughness) under a thin coat half as wide in alpha (a clear coat over a glossy
+    paint: the data-driven start takes the measured lobe as the coat instead)."""
+    alpha = float(start["clearcoat_roughness"]) ** 2
+    return {**start, "roughness": np.asarray(np.sqrt(alpha)), "clearcoat": np.asarray(0.05),
+            "clearcoat_roughness": np.asarray(np.sqrt(alpha / 2.0))}  # fmt: skip
+
+
 def random_start(
     model: BRDFModel, names: tuple[str, ...], base: Mapping, rng: np.random.Generator
 ) -> dict[str, np.ndarray]:
