@@ -44,6 +44,7 @@ _SOURCES: dict[str, tuple[str, ...]] = {
         "read_merl",
         "write_merl",
     ),
+    "ggx_f82": ("f82_fresnel",),
     "microfacet": ("ggx_d", "smith_visibility"),
     "outputs": ("check_output_dir", "check_output_file", "prepare_output_dir", "replace_together"),
     "registry": ("DEFAULT_MODELS", "MODELS", "get_model", "parse_model_list"),

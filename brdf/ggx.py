@@ -10,11 +10,13 @@ kd, ks and f0 are RGB. See `brdf.microfacet` for the float32-safe formulation.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from ._geometry import mask_horizon
 from ._lazy import jnp
 from ._model import BRDFModel, Parameter, Params
 from .lambert import diffuse_term
-from .microfacet import ggx_lobe, half_geometry, schlick_weight
+from .microfacet import HalfGeometry, ggx_lobe, half_geometry, schlick_weight
 from .shared import KD, KS
 
 ROUGHNESS = Parameter(
@@ -23,13 +25,22 @@ ROUGHNESS = Parameter(
 F0 = Parameter("f0", True, 0.0, 1.0, "Schlick reflectance at normal incidence, RGB", default=0.5)
 
 
-def evaluate(params: Params, wi: jnp.ndarray, wo: jnp.ndarray) -> jnp.ndarray:
+def kd_ks_lobe(
+    params: Params, wi: jnp.ndarray, wo: jnp.ndarray, fresnel: Callable[[HalfGeometry], jnp.ndarray]
+) -> jnp.ndarray:
+    """kd / pi + ks F D G2 / (4 cos_i cos_o), masked at the horizon, for a Fresnel
+    ``fresnel(geometry) -> (..., 3)`` (Schlick's here, the F82 tint in `brdf.ggx_f82`)."""
     geometry = half_geometry(wi, wo)
     lobe = ggx_lobe(geometry, params["roughness"])[..., None]
-    f0 = params["f0"]
-    fresnel = f0 + (1.0 - f0) * schlick_weight(geometry)[..., None]
-    value = diffuse_term(params["kd"], wi) + params["ks"] * fresnel * lobe
+    value = diffuse_term(params["kd"], wi) + params["ks"] * fresnel(geometry) * lobe
     return mask_horizon(value, wi, wo)
+
+
+def evaluate(params: Params, wi: jnp.ndarray, wo: jnp.ndarray) -> jnp.ndarray:
+    f0 = params["f0"]
+    return kd_ks_lobe(
+        params, wi, wo, lambda geometry: f0 + (1.0 - f0) * schlick_weight(geometry)[..., None]
+    )
 
 
 MODEL = BRDFModel(

@@ -11,6 +11,7 @@ from types import MappingProxyType
 from . import (
     blinn_phong,
     ggx,
+    ggx_f82,
     ggx_two_lobe,
     gltf,
     gltf_clearcoat,
@@ -30,6 +31,7 @@ MODELS: Mapping[str, BRDFModel] = MappingProxyType(
             blinn_phong,
             torrance_sparrow,
             ggx,
+            ggx_f82,
             gltf,
             gltf_clearcoat,
             ggx_two_lobe,
@@ -37,7 +39,7 @@ MODELS: Mapping[str, BRDFModel] = MappingProxyType(
     }
 )
 """Registered models in order of evaluation cost (lambert < phong < blinn-phong <
-torrance-sparrow < ggx < gltf < gltf-clearcoat < ggx-two-lobe)."""
+torrance-sparrow < ggx < ggx-f82 < gltf < gltf-clearcoat < ggx-two-lobe)."""
 
 DEFAULT_MODELS: tuple[str, ...] = ("lambert", "blinn-phong", "torrance-sparrow", "ggx", "gltf")
 """The models fitted, reported and tried by model selection when none are named: the

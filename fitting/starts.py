@@ -28,7 +28,7 @@ import numpy as np
 from brdf import BRDFModel
 
 _SMALL_ALBEDO = 1e-3
-GGX_MODELS = ("ggx", "gltf", "gltf-clearcoat", "ggx-two-lobe")
+GGX_MODELS = ("ggx", "ggx-f82", "gltf", "gltf-clearcoat", "ggx-two-lobe")
 ALPHA_SQUARED = ("gltf", "gltf-clearcoat")
 """Models whose `roughness` is sqrt(alpha) (glTF's perceptual roughness)."""
 INIT_SAMPLES = 65536

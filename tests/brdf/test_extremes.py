@@ -1,7 +1,7 @@
 """Finite values and gradients at the extremes, for every registered model, float32 and float64.
 
 Tested bounds (the README's claim, widened): every parameter combination of `EXTREMES`
-(kd, ks in {0, 1}; exponent 1 to 1e6; roughness 1e-4 to 1; f0 in {0, 1}) at direction pairs
+(kd, ks in {0, 1}; exponent 1 to 1e6; roughness 1e-4 to 1; f0, f82 in {0, 1}) at direction pairs
 from exactly on the horizon, 1e-12 rad above it (below the models' cosine floor of 1e-9) and
 1e-7 rad (the README's claim) up to normal incidence (`ELEVATIONS`): mirror, retro-reflection,
 normal/grazing, crossed and near-mirror pairs, plus seeded random pairs near the horizon. Values, parameter gradients and direction gradients (w.r.t. wi and wo) must
@@ -27,6 +27,7 @@ EXTREMES = {
     "exponent": [1.0, 1e3, 1e6],
     "roughness": [1e-4, 1e-3, 0.05, 1.0],
     "f0": [0.0, 1.0],
+    "f82": [0.0, 1.0],
     "base_color": [0.0, 1.0],
     "metallic": [0.0, 1.0],
     "coat": [0.0, 1.0],

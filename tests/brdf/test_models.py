@@ -120,6 +120,12 @@ LOBE_SWEEP = {
         {"roughness": a, "f0": f0}
         for a, f0 in itertools.product((0.05, 0.3, 1.0), ((0.04, 0.5, 1.0), (1.0, 1.0, 1.0)))
     ],
+    "ggx-f82": [
+        {"roughness": a, "f0": f0, "f82": f82}
+        for a, f0, f82 in itertools.product(
+            (0.05, 0.3, 1.0), ((0.04, 0.5, 1.0), (1.0, 1.0, 1.0)), ((0.0, 0.6, 1.0),)
+        )
+    ],
     "gltf": [
         {"base_color": (1.0, 1.0, 1.0), "metallic": 1.0, "roughness": r} for r in (0.22, 0.55, 1.0)
     ],
@@ -243,6 +249,7 @@ EXTREMES = {
     "exponent": [1.0, 1e3, 1e6],
     "roughness": [1e-4, 0.05, 1.0],
     "f0": [0.0, 1.0],
+    "f82": [0.0, 1.0],
     "base_color": [0.0, 1.0],
     "metallic": [0.0, 1.0],
     "coat": [0.0, 1.0],
@@ -368,7 +375,7 @@ def test_model_validate_rejects_impossible_parameters(name):
     model = MODELS[name]
     good = model.default_params()
     assert set(model.validate(good)) == set(model.parameter_names)
-    bad_values = {"kd": -0.1, "ks": np.nan, "exponent": 0.5, "roughness": 0.0, "f0": 1.5,
+    bad_values = {"kd": -0.1, "ks": np.nan, "exponent": 0.5, "roughness": 0.0, "f0": 1.5, "f82": 1.5,
                   "base_color": 1.5, "metallic": -0.1, "coat": -0.1,
                   "coat_roughness": 0.0, "clearcoat": 1.5,
                   "clearcoat_roughness": -0.1}  # fmt: skip
