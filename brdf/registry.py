@@ -39,7 +39,9 @@ MODELS: Mapping[str, BRDFModel] = MappingProxyType(
     }
 )
 """Registered models in order of evaluation cost (lambert < phong < blinn-phong <
-torrance-sparrow < ggx < ggx-f82 < gltf < gltf-clearcoat < ggx-two-lobe)."""
+torrance-sparrow < ggx < gltf < gltf-clearcoat < ggx-two-lobe), with ggx-f82, ggx's variant
+with the F82-tint Fresnel, beside ggx (its shader costs 103 SPIR-V instructions, gltf's 101:
+`studies.shader_cost`)."""
 
 DEFAULT_MODELS: tuple[str, ...] = ("lambert", "blinn-phong", "torrance-sparrow", "ggx", "gltf")
 """The models fitted, reported and tried by model selection when none are named: the

@@ -129,6 +129,20 @@ SNIPPETS: Mapping[str, str] = MappingProxyType(
     vec3 f = ${f0} + (vec3(1.0, 1.0, 1.0) - ${f0}) * brdf_schlick(wi, wo);
     return ${kd} / BRDF_PI + ${ks} * f * lobe;
 """,
+        "ggx-f82": _HORIZON
+        + """\
+    // F82 tint (MaterialX mx_fresnel_hoffman_schlick, mu_bar = 1/7), clamped at 0:
+    // F = S(mu) - a mu (1 - mu)^6, S = f0 + (1 - f0) (1 - mu)^5, mu = wo . h = |wi + wo| / 2,
+    // a = S(1/7) (1 - f82) 7^7 / 6^6, S(1/7) = f0 + (1 - f0) (6/7)^5.
+    vec3 v = wi + wo;
+    float mu = clamp(max(0.5 * sqrt(dot(v, v)), 1e-9), 0.0, 1.0);
+    float s = 1.0 - mu;
+    float s5 = s * s * s * s * s;
+    vec3 one = vec3(1.0, 1.0, 1.0);
+    vec3 a = (${f0} + (one - ${f0}) * 0.46266436603796) * (one - ${f82}) * 17.6513846021948;
+    vec3 f = max(${f0} + (one - ${f0}) * s5 - a * (mu * s5 * s), vec3(0.0, 0.0, 0.0));
+    return ${kd} / BRDF_PI + ${ks} * f * brdf_ggx(wi, wo, ${roughness});
+""",
         "gltf": _HORIZON + _GLTF_MATERIAL + "    return material;\n",
         "gltf-clearcoat": _HORIZON
         + _GLTF_MATERIAL

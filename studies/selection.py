@@ -3,8 +3,8 @@
 Models are tried cheapest first by what they cost where the material is drawn: the
 instructions of the exported shader's ``brdf()`` (`studies.shader_cost.SHADER_INSTRUCTIONS`,
 measured once and stated there: lambert 37 < blinn-phong 72 < phong 82 < torrance-sparrow 83
-< ggx 92 < gltf 101 < ggx-two-lobe 133 < gltf-clearcoat 154), ties in registry order, so a
-choice never depends on timing noise. Each model is fitted for the scene, the reference
+< ggx 92 < gltf 101 < ggx-f82 103 < ggx-two-lobe 133 < gltf-clearcoat 154), ties in registry
+order, so a choice never depends on timing noise. Each model is fitted for the scene, the reference
 material and the fit are rendered in the scene with the same seed, spp and resolution, and
 the first model whose image error meets the tolerance (PSNR >= T dB, or relative L2 <= T) is
 chosen; the reason every cheaper model was rejected is recorded. If none meets it, the model with the

@@ -32,6 +32,7 @@ SHADER_INSTRUCTIONS: Mapping[str, int] = {
     "blinn-phong": 72,
     "torrance-sparrow": 83,
     "ggx": 92,
+    "ggx-f82": 103,
     "gltf": 101,
     "gltf-clearcoat": 154,
     "ggx-two-lobe": 133,

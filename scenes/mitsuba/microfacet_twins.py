@@ -52,14 +52,53 @@ def schlick_weight(dr, geometry):
     return dr.power(dr.clip(1.0 - geometry[1], 0.0, 1.0), 5)
 
 
-def ggx_f_r(mi, p, wi, wo):
+def ggx_f_r(mi, p, wi, wo, fresnel=None):
+    """`brdf.ggx`; with `fresnel` (``fresnel(dr, p, geometry)``) another Fresnel in its place."""
     import drjit as dr
 
     geometry = half_geometry(dr, wi, wo)
     lobe = ggx_lobe(dr, geometry, p["roughness"])
+    if fresnel is None:
+        f0 = p["f0"]
+        f = f0 + (1.0 - f0) * schlick_weight(dr, geometry)
+    else:
+        f = fresnel(dr, p, geometry)
+    return p["kd"] * _INV_PI + p["ks"] * f * lobe
+
+
+_MU_BAR = 1.0 / 7.0
+_F82_FACTOR = 1.0 / (_MU_BAR * (1.0 - _MU_BAR) ** 6)
+_SCHLICK_AT_MU_BAR = (1.0 - _MU_BAR) ** 5
+F82_MEAN = 1.0 / 126.0  # integral of mu (1 - mu)^6 2 mu dmu over [0, 1]
+
+
+def _f82_a(p):
     f0 = p["f0"]
-    fresnel = f0 + (1.0 - f0) * schlick_weight(dr, geometry)
-    return p["kd"] * _INV_PI + p["ks"] * fresnel * lobe
+    return (f0 + (1.0 - f0) * _SCHLICK_AT_MU_BAR) * (1.0 - p["f82"]) * _F82_FACTOR
+
+
+def f82_fresnel(dr, p, geometry):
+    """`brdf.ggx_f82.f82_fresnel`: max(0, S(mu) - a mu (1 - mu)^6), mu = wo . h."""
+    mu = dr.clip(geometry[1], 0.0, 1.0)
+    one_minus = 1.0 - mu
+    f0 = p["f0"]
+    schlick = f0 + (1.0 - f0) * dr.power(one_minus, 5)
+    return dr.maximum(schlick - _f82_a(p) * (mu * dr.power(one_minus, 6)), 0.0)
+
+
+def ggx_f82_f_r(mi, p, wi, wo):
+    """`brdf.ggx_f82`: ggx with the F82-tint Fresnel."""
+    return ggx_f_r(mi, p, wi, wo, f82_fresnel)
+
+
+def ggx_f82_albedo(mi, p):
+    """mean(ks) times the cosine-weighted hemispherical mean of the F82-tint F (unclamped,
+    floored at 0: a sampling weight)."""
+    import drjit as dr
+
+    f0 = p["f0"]
+    mean = f0 + (1.0 - f0) * SCHLICK_MEAN - _f82_a(p) * F82_MEAN
+    return _mean(p["ks"]) * dr.maximum(_mean(mean), 0.0)
 
 
 def _frame(mi, cos_t, u):

@@ -144,6 +144,9 @@ TWINS: Mapping[str, DrJitTwin] = {
     "ggx": DrJitTwin(
         ggx_twins.ggx_f_r, ggx_twins.ggx_sample, ggx_twins.ggx_pdf, ggx_twins.ggx_albedo
     ),
+    "ggx-f82": DrJitTwin(
+        ggx_twins.ggx_f82_f_r, ggx_twins.ggx_sample, ggx_twins.ggx_pdf, ggx_twins.ggx_f82_albedo
+    ),
     "gltf": DrJitTwin(
         ggx_twins.gltf_f_r,
         ggx_twins.gltf_sample,

@@ -26,6 +26,8 @@ PARAMS = {
     "blinn-phong": {"kd": [0.3, 0.2, 0.1], "ks": [0.5, 0.5, 0.4], "exponent": 40.0},
     "torrance-sparrow": {"kd": [0.2, 0.2, 0.3], "ks": [0.8, 0.7, 0.6], "roughness": 0.3, "f0": 0.5},
     "ggx": {"kd": [0.2, 0.2, 0.3], "ks": [0.8, 0.7, 0.6], "roughness": 0.3, "f0": [0.9, 0.5, 0.1]},
+    "ggx-f82": {"kd": [0.2, 0.2, 0.3], "ks": [0.8, 0.7, 0.6], "roughness": 0.3,
+                "f0": [0.55, 0.55, 0.57], "f82": [0.6, 0.3, 0.0]},
     "gltf": {"base_color": [0.9, 0.6, 0.3], "metallic": 0.4, "roughness": 0.5},
     "gltf-clearcoat": {"base_color": [0.9, 0.6, 0.3], "metallic": 0.4, "roughness": 0.5,
                        "clearcoat": 0.8, "clearcoat_roughness": 0.3},
