@@ -95,11 +95,15 @@ def test_fit_many_distributed_equals_in_process_and_survives_a_killed_worker(
     the CLI passes them, reach the workers' caches); then, with one worker SIGKILLed while
     it runs a task, no record is lost or duplicated (the scheduler runs that task again on
     the other worker)."""
-    compiled = sorted((cache_dir / "jax").iterdir())
+    compiled = set((cache_dir / "jax").iterdir())
     models = [MODELS[name] for name in MODEL_NAMES]
     got = fit_many_distributed(datasets, models, OPTIONS, client=client, cache_dir=cache_dir)
     assert without_times(got) == without_times(in_process)
-    assert sorted((cache_dir / "jax").iterdir()) == compiled
+    # a solver taken from the traced-solver cache runs as `jit_call`; one traced again on a
+    # worker would be compiled under its own name (small helpers this process had compiled
+    # in memory before the cache was on may be compiled there, and do not count)
+    added = {path.name for path in set((cache_dir / "jax").iterdir()) - compiled}
+    assert not [name for name in added if "solve" in name], added
 
     killed = []
 
@@ -205,8 +209,9 @@ def test_cli_interrupt_cancels_and_leaves_no_process(tmp_path):
     """SIGINT to `brdf-fit fit --workers 1` mid-run: exit 130, no tables, and none of the
     processes it started (workers, their helpers) outlives it."""
     out = tmp_path / "out"
+    # full tables, about a second each to measure: the run outlasts the interrupt
     command = [sys.executable, "-m", "cli", "fit", "--catalog", "--models", "lambert",
-               "--stride", "6", "--workers", "1", "--out-dir", str(out)]  # fmt: skip
+               "--workers", "1", "--out-dir", str(out)]  # fmt: skip
     process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
     parent = psutil.Process(process.pid)
     started: dict[int, psutil.Process] = {}
