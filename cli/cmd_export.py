@@ -12,17 +12,20 @@ from . import options
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "export",
-        help="write fitted materials as GLSL / HLSL / BRDF Explorer / D3D9 / Mitsuba XML / glTF",
+        help="write fitted materials as GLSL / HLSL / BRDF Explorer / D3D9 / Mitsuba XML / glTF / "
+        "MaterialX / USD",
         description="For every (material, model) record of PARAMS.json (or those chosen by "
         "--material / --model), write DIR/<material>.<model>.<suffix>: glsl (.brdf.glsl include, "
         ".vert/.frag per pixel, .gouraud.vert/.frag), hlsl (.brdf.hlsl, .hlsl with VSMain/PSMain), "
         "brdf-explorer (.brdf), d3d9 (.d3d9.json: D3DMATERIAL9, the scene's D3DLIGHT9, render "
         "states and the OpenGL equivalent, each fitted to the image its fixed-function pipeline "
         "draws, with that image's in-scene error, linear and display-referred), mitsuba (.xml: the "
-        "toolkit's exact brdf_<model> plugin, and for ggx, gltf and ggx-two-lobe the closest "
+        "toolkit's exact brdf_<model> plugin, and for ggx, ggx-f82, gltf and ggx-two-lobe the closest "
         "built-in Mitsuba BSDF in a comment, its in-scene error rendered and printed), "
         "gltf (.gltf: a glTF 2.0 asset with the material on a UV sphere; it exports the "
-        "gltf and gltf-clearcoat records and names the records it skips).",
+        "gltf and gltf-clearcoat records and names the records it skips), materialx (.mtlx: "
+        "an OpenPBR Surface, and gltf_pbr for glTF records, the mapping in its doc strings; "
+        "lambert, ggx, ggx-f82, gltf, gltf-clearcoat and ggx-two-lobe records).",
     )
     parser.add_argument("params", metavar="PARAMS_JSON", help="params.json of a fit")
     parser.add_argument("--format", required=True, choices=tuple(FORMATS))

@@ -15,6 +15,14 @@ from types import MappingProxyType
 
 from brdf import DataFormatError, InvalidParameterError, OutputError, UnknownNameError, get_model
 
+PBR_MODELS = ("lambert", "ggx", "ggx-f82", "gltf", "gltf-clearcoat", "ggx-two-lobe")
+"""The models the MaterialX (OpenPBR) and USD (UsdPreviewSurface) exports take: those with a
+GGX lobe or none (the Phong family and Beckmann's Torrance-Sparrow have no such lobe)."""
+_ELSEWHERE = {
+    "gltf": " (ggx, ggx-f82, ggx-two-lobe and lambert records: --format materialx or usd)",
+}
+"""Where a format's refused records can go instead, appended to its refusal."""
+
 FLOAT32_MAX = 3.4028234663852886e38
 """The largest float32: every exported parameter must fit (shaders and engines use float32)."""
 
@@ -108,6 +116,12 @@ def _gltf(record, out_dir, stem, options):
     return write_gltf(record, out_dir, stem), {}
 
 
+def _materialx(record, out_dir, stem, options):
+    from .materialx_doc import write_materialx
+
+    return write_materialx(record, out_dir, stem), {}
+
+
 def _d3d9(record, out_dir, stem, options):
     from .d3d9 import write_d3d9
 
@@ -148,6 +162,13 @@ FORMATS: Mapping[str, ExportFormat] = MappingProxyType(
                 "glTF 2.0 asset: the material on a UV sphere",
                 _gltf,
                 models=("gltf", "gltf-clearcoat"),
+            ),
+            ExportFormat(
+                "materialx",
+                (".mtlx",),
+                "MaterialX 1.39 document: OpenPBR Surface (and gltf_pbr for glTF records)",
+                _materialx,
+                models=PBR_MODELS,
             ),
         )
     }
@@ -222,7 +243,7 @@ def records_for_format(records: Sequence[Mapping], fmt: str) -> tuple[list, list
         raise InvalidParameterError(
             f"the {fmt} export takes records of {', '.join(export_format.models)} only, and "
             f"none of these is one ({have or 'no records'}): fit with --models "
-            f"{','.join(export_format.models)}"
+            f"{','.join(export_format.models)}{_ELSEWHERE.get(fmt, '')}"
         )
     return taken, skipped
 
@@ -274,6 +295,7 @@ def export_records(
                 f"the {fmt} export takes records of {', '.join(export_format.models)} only; "
                 f"{r.get('material')}/{model.name} is not one (fit with --models "
                 f"{','.join(export_format.models)}, or select records with --model)"
+                f"{_ELSEWHERE.get(fmt, '')}"
             )
         stems.append(f"{safe_name(r.get('material', 'material'))}.{safe_name(r['model'])}")
     if len(set(stems)) != len(stems):

@@ -1,7 +1,8 @@
 """The closest built-in Mitsuba BSDF of a fitted record: the candidate substitutions.
 
-For ``ggx``, ``gltf``, ``gltf-clearcoat`` and ``ggx-two-lobe`` the file also carries the
-closest *built-in* Mitsuba BSDF, which stock Mitsuba loads without the toolkit. It is not exact, so
+For ``ggx``, ``ggx-f82``, ``gltf``, ``gltf-clearcoat`` and ``ggx-two-lobe`` the file also
+carries the closest *built-in* Mitsuba BSDF, which stock Mitsuba loads without the toolkit. It
+is not exact, so
 `builtin_candidates` lists the candidate substitutions and ``scenes.mitsuba.substitution`` renders
 them against the plugin and keeps the one with the lower in-scene error:
 
@@ -13,6 +14,10 @@ them against the plugin and keeps the one with the lower in-scene error:
   conductor Fresnel is closest to Schlick's over angle, cosine-weighted) and ``k-only``
   (eta = 1, k = 2 sqrt(f0 / (1 - f0))). What differs either way: Mitsuba's separable Smith
   G1 G1 instead of the height-correlated G2 and the conductor Fresnel instead of Schlick's.
+- ``ggx-f82`` -> as ``ggx``; candidates ``f82-fit`` (Gulbrandsen's family for r = f0 with
+  the edge tint g per channel chosen so the conductor Fresnel is closest to the F82-tint
+  curve of f0 and f82, cosine-weighted: a real conductor's Fresnel dips before grazing as
+  the F82 tint does) and ``k-only``.
 - ``gltf`` -> ``principled`` (base_color, metallic, roughness; Mitsuba's alpha is also
   roughness^2; ``specular`` 0.5, i.e. eta 1.5 and F0 0.04). Its diffuse is Burley's (with
   retro-reflection) weighted by (1 - metallic), not glTF's (1 - F) c / pi, and its dielectric
@@ -103,33 +108,47 @@ _ANGLES = np.linspace(0.0, 0.5 * math.pi, 181)[:-1]
 _WEIGHTS = np.sin(_ANGLES) * np.cos(_ANGLES)
 
 
-def fresnel_mismatch(f0, eta, k) -> np.ndarray:
+def fresnel_mismatch(f0, eta, k, target=None) -> np.ndarray:
     """Cosine-weighted RMS difference over the incidence angle between the conductor
-    Fresnel of (eta, k) and Schlick's with `f0`, per channel."""
+    Fresnel of (eta, k) and Schlick's with `f0` (or the curve `target`, one value per angle
+    of `_ANGLES` and channel), per channel."""
     cos = np.cos(_ANGLES)[:, None]
     f0 = np.atleast_1d(np.asarray(f0, dtype=np.float64))
-    d = conductor_fresnel(cos, np.atleast_1d(eta), np.atleast_1d(k)) - schlick_fresnel(cos, f0)
+    reference = schlick_fresnel(cos, f0) if target is None else np.reshape(target, (-1, f0.size))
+    d = conductor_fresnel(cos, np.atleast_1d(eta), np.atleast_1d(k)) - reference
     w = _WEIGHTS[:, None] / _WEIGHTS.sum()
     return np.sqrt(np.sum(w * d * d, axis=0))
 
 
-def schlick_fit_ior(f0) -> tuple[np.ndarray, np.ndarray]:
-    """Per channel, the (eta, k) of Gulbrandsen's family for r = f0 whose Fresnel curve is
-    closest to Schlick's (`fresnel_mismatch`), by a grid over the edge tint g in [0, 1] and a
-    golden-section refinement."""
+def f82_curve(f0, f82) -> np.ndarray:
+    """The F82-tint Fresnel of `brdf.ggx_f82` at the angles `_ANGLES`, (angles, channels)."""
+    from brdf import f82_fresnel
+
     f0 = np.atleast_1d(np.asarray(f0, dtype=np.float64))
+    f82 = np.broadcast_to(np.asarray(f82, dtype=np.float64), f0.shape)
+    return np.asarray(f82_fresnel(f0, f82, np.cos(_ANGLES)), dtype=np.float64)
+
+
+def schlick_fit_ior(f0, f82=None) -> tuple[np.ndarray, np.ndarray]:
+    """Per channel, the (eta, k) of Gulbrandsen's family for r = f0 whose Fresnel curve is
+    closest to Schlick's (or, given `f82`, to the F82-tint curve of f0 and f82)
+    (`fresnel_mismatch`), by a grid over the edge tint g in [0, 1] and a golden-section
+    refinement."""
+    f0 = np.atleast_1d(np.asarray(f0, dtype=np.float64))
+    targets = [None] * f0.size if f82 is None else list(f82_curve(f0, f82).T)
     tints = []
-    for r in f0:
+    for r, target in zip(f0, targets, strict=True):
+
+        def error(g, r=r, target=target):
+            return float(fresnel_mismatch(r, *gulbrandsen_ior(r, g), target)[0])
+
         grid = np.linspace(0.0, 1.0, 41)
-        errors = [float(fresnel_mismatch(r, *gulbrandsen_ior(r, g))[0]) for g in grid]
-        i = int(np.argmin(errors))
+        i = int(np.argmin([error(g) for g in grid]))
         lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
         ratio = (math.sqrt(5.0) - 1.0) / 2.0
         for _ in range(40):
             a, b = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
-            fa = float(fresnel_mismatch(r, *gulbrandsen_ior(r, a))[0])
-            fb = float(fresnel_mismatch(r, *gulbrandsen_ior(r, b))[0])
-            lo, hi = (lo, b) if fa <= fb else (a, hi)
+            lo, hi = (lo, b) if error(a) <= error(b) else (a, hi)
         tints.append(0.5 * (lo + hi))
     return gulbrandsen_ior(f0, np.array(tints))
 
@@ -158,8 +177,9 @@ def _rgb(values) -> dict:
     return {"type": "rgb", "value": [float(v) for v in np.broadcast_to(values, (3,))]}
 
 
-def _conductor(alpha: float, f0, reflectance, rule: str) -> dict:
-    eta, k = IOR_RULES[rule](np.broadcast_to(np.asarray(f0, dtype=np.float64), (3,)))
+def _conductor(alpha: float, f0, reflectance, rule: str, f82=None) -> dict:
+    f0 = np.broadcast_to(np.asarray(f0, dtype=np.float64), (3,))
+    eta, k = schlick_fit_ior(f0, f82) if rule == "f82-fit" else IOR_RULES[rule](f0)
     bsdf = {
         "type": "roughconductor",
         "distribution": "ggx",
@@ -226,7 +246,7 @@ def _ggx_terms(p: Mapping, rule: str) -> list:
     kd, ks = np.asarray(p["kd"]), np.asarray(p["ks"])
     return [
         (kd, lambda r: {"type": "diffuse", "reflectance": _reflectance(r)}),
-        (ks, lambda r: _conductor(p["roughness"], p["f0"], r, rule)),
+        (ks, lambda r: _conductor(p["roughness"], p["f0"], r, rule, p.get("f82"))),
     ]
 
 
@@ -243,6 +263,17 @@ def _ggx(p: Mapping) -> list[BuiltinCandidate] | str:
         if isinstance(bsdf, str):
             return bsdf
         out.append(_candidate(rule, bsdf, f"alpha = roughness, IOR {rule} of f0"))
+    return out
+
+
+def _ggx_f82(p: Mapping) -> list[BuiltinCandidate] | str:
+    out = []
+    for rule in ("f82-fit", "k-only"):
+        bsdf = _additive_blend(_ggx_terms(p, rule))
+        if isinstance(bsdf, str):
+            return bsdf
+        what = "closest to the F82-tint curve of f0, f82" if rule == "f82-fit" else "k-only of f0"
+        out.append(_candidate(rule, bsdf, f"alpha = roughness, IOR {what}"))
     return out
 
 
@@ -358,7 +389,8 @@ def _plugins(bsdf: Mapping) -> list[str]:
 
 
 _BUILDERS = {
-    "ggx": _ggx, "gltf": _gltf, "ggx-two-lobe": _ggx_two_lobe, "gltf-clearcoat": _gltf_clearcoat,
+    "ggx": _ggx, "ggx-f82": _ggx_f82, "gltf": _gltf, "ggx-two-lobe": _ggx_two_lobe,
+    "gltf-clearcoat": _gltf_clearcoat,
 }  # fmt: skip
 """Model name -> candidate builder."""
 

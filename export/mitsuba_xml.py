@@ -6,7 +6,7 @@ parameters, ``float`` for scalars), or a built-in Mitsuba BSDF where one is exac
 ``diffuse`` with ``reflectance`` = kd (for kd <= 1, which ``diffuse`` requires to stay
 energy conserving; kd > 1 falls back to the plugin).
 
-The closest built-in Mitsuba BSDF of ggx, gltf, gltf-clearcoat and ggx-two-lobe records
+The closest built-in Mitsuba BSDF of ggx, ggx-f82, gltf, gltf-clearcoat and ggx-two-lobe records
 (`export.mitsuba_builtin`) goes beside it.
 
 **The file** (`write_mitsuba`): a comment saying what is what; the exact element, active, with

@@ -55,6 +55,7 @@ def versioned(element: str) -> str:
     [
         ("ggx", fitted("ggx")),
         ("ggx", GOLD_GGX),
+        ("ggx-f82", fitted("ggx-f82")),
         ("gltf", fitted("gltf")),
         ("ggx-two-lobe", fitted("ggx-two-lobe")),
     ],  # fmt: skip
@@ -91,6 +92,22 @@ def test_ior_rules_reflect_f0_at_normal_incidence(f0):
     fit = fresnel_mismatch(f0, *IOR_RULES["schlick-fit"](np.array([f0])))[0]
     k_only = fresnel_mismatch(f0, *IOR_RULES["k-only"](np.array([f0])))[0]
     assert fit < k_only  # the fitted edge tint follows Schlick more closely over angle
+
+
+def test_f82_fit_ior_follows_the_f82_tint_closer_than_schlicks():
+    """ggx-f82's conductor: the edge tint fitted to the F82-tint curve of chromium-like f0,
+    f82 is closer to that curve than the Schlick-fitted one, and reflects f0 at normal
+    incidence; for f82 = 1 it is the Schlick fit."""
+    from export.mitsuba_builtin import f82_curve, schlick_fit_ior
+
+    f0, f82 = np.array([0.55, 0.55, 0.57]), np.array([0.6, 0.6, 0.65])
+    target = f82_curve(f0, f82)
+    fitted_ior = schlick_fit_ior(f0, f82)
+    np.testing.assert_allclose(conductor_fresnel(1.0, *fitted_ior), f0, atol=1e-9)
+    to_f82 = fresnel_mismatch(f0, *fitted_ior, target)
+    assert np.all(to_f82 < 0.02)
+    assert np.all(to_f82 < 0.25 * fresnel_mismatch(f0, *schlick_fit_ior(f0), target))
+    np.testing.assert_allclose(schlick_fit_ior(f0, np.ones(3)), schlick_fit_ior(f0), rtol=1e-6)
 
 
 def test_builtin_conductor_fresnel_in_mitsuba_equals_f0():
