@@ -25,7 +25,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "gltf (.gltf: a glTF 2.0 asset with the material on a UV sphere; it exports the "
         "gltf and gltf-clearcoat records and names the records it skips), materialx (.mtlx: "
         "an OpenPBR Surface, and gltf_pbr for glTF records, the mapping in its doc strings; "
-        "lambert, ggx, ggx-f82, gltf, gltf-clearcoat and ggx-two-lobe records).",
+        "lambert, ggx, ggx-f82, gltf, gltf-clearcoat and ggx-two-lobe records), usd (.usda: a "
+        "UsdPreviewSurface bound to a sphere, its in-scene error in --scene measured, written "
+        "and printed; the same records).",
     )
     parser.add_argument("params", metavar="PARAMS_JSON", help="params.json of a fit")
     parser.add_argument("--format", required=True, choices=tuple(FORMATS))
@@ -34,7 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--model", default=None,
                         help="only this model's records, or these models' (a comma list)")  # fmt: skip
     parser.add_argument("--scene", default="three-lights",
-                        help="the d3d9 export's scene; for mitsuba, the scene(s), a comma list, "
+                        help="the d3d9 and usd exports' scene; for mitsuba, the scene(s), a comma list, "
                         "the built-in substitution is measured in (default three-lights)")  # fmt: skip
     parser.add_argument("--spp", type=options.spp, default=16,
                         help="mitsuba: samples per pixel of the substitution renders, 1 to 65536 "
@@ -99,6 +101,10 @@ def run(args: argparse.Namespace) -> int:
     for r in results:
         line = f"{r.material:<24} {r.model:<18} {len(r.paths)} file(s)"
         print(line)
+        preview = r.info.get("preview")
+        if preview:
+            print(f"  UsdPreviewSurface in {preview['scene']}: rel. L2 {preview['relative_l2']:.4f}, "
+                  f"PSNR {preview['psnr']:.1f} dB against the fitted model")  # fmt: skip
         for api, info in (("d3d9", r.info), ("opengl", r.info.get("opengl"))):
             if info and "relative_l2" in info:
                 print(f"  {api:<6} in {spec.name}: {_fixed_function_line(info)}")

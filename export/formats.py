@@ -122,6 +122,12 @@ def _materialx(record, out_dir, stem, options):
     return write_materialx(record, out_dir, stem), {}
 
 
+def _usd(record, out_dir, stem, options):
+    from .usd_stage import write_usd
+
+    return write_usd(record, out_dir, stem, options)
+
+
 def _d3d9(record, out_dir, stem, options):
     from .d3d9 import write_d3d9
 
@@ -168,6 +174,13 @@ FORMATS: Mapping[str, ExportFormat] = MappingProxyType(
                 (".mtlx",),
                 "MaterialX 1.39 document: OpenPBR Surface (and gltf_pbr for glTF records)",
                 _materialx,
+                models=PBR_MODELS,
+            ),
+            ExportFormat(
+                "usd",
+                (".usda",),
+                "USD stage: a UsdPreviewSurface material bound to a sphere",
+                _usd,
                 models=PBR_MODELS,
             ),
         )

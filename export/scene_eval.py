@@ -11,7 +11,7 @@ records of ``scenes.scene_defs`` (read by attribute; this package does not impor
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -105,6 +105,20 @@ def physical_radiance(
     """Radiance (N, 3) towards the camera at the view's points, float64."""
     model = get_model(model_name)
     p = model.validate(params)
+    return radiance_of(
+        lambda wi, wo: model.evaluate(p, wi, wo),
+        lambda cos: directional_albedo(model.name, p, cos),
+        view,
+        lights,
+    )
+
+
+def radiance_of(
+    evaluate: Callable, albedo: Callable, view: SphereView, lights: Sequence
+) -> np.ndarray:
+    """Radiance (N, 3) towards the camera of any BRDF: ``evaluate(wi, wo) -> f_r (N, 3)`` in
+    the local frame, ``albedo(cos_o (K,)) -> (K, 3)`` its directional albedo (for a constant
+    environment)."""
     n = view.normals
     t, b = _frames(n)
     v = view.camera_position - view.positions
@@ -112,15 +126,14 @@ def physical_radiance(
     total = np.zeros_like(n)
     for light in lights:
         if light.kind == "constant":
-            a = directional_albedo(model.name, p, np.linspace(0, 1, 257))
+            grid = np.linspace(0, 1, 257)
+            a = albedo(grid)
             cos_o = np.clip(wo[:, 2], 0, 1)
-            interp = np.stack(
-                [np.interp(cos_o, np.linspace(0, 1, 257), a[:, c]) for c in range(3)], -1
-            )
+            interp = np.stack([np.interp(cos_o, grid, a[:, c]) for c in range(3)], -1)
             total += np.where(wo[:, 2:3] > 0, interp, 0.0) * np.asarray(light.radiance)
             continue
         d, scale = incident(light, view.positions)
         wi = _local(d, t, b, n)
-        f = model.evaluate(p, wi, wo)
+        f = evaluate(wi, wo)
         total += f * scale * np.maximum(wi[:, 2:3], 0.0)
     return total
