@@ -13,6 +13,7 @@ import pytest
 from cli import COMMANDS
 
 HEAVY = ("jax", "mitsuba", "drjit", "matplotlib", "moderngl", "dask", "distributed")
+HEAVY = (*HEAVY, "MaterialX", "pxr")  # the materialx and usd exports load them on use
 PROBE = """
 import sys
 from cli import main
