@@ -12,17 +12,22 @@ from . import options
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "export",
-        help="write fitted materials as GLSL / HLSL / BRDF Explorer / D3D9 / Mitsuba XML / glTF",
+        help="write fitted materials as GLSL / HLSL / BRDF Explorer / D3D9 / Mitsuba XML / glTF / "
+        "MaterialX / USD",
         description="For every (material, model) record of PARAMS.json (or those chosen by "
         "--material / --model), write DIR/<material>.<model>.<suffix>: glsl (.brdf.glsl include, "
         ".vert/.frag per pixel, .gouraud.vert/.frag), hlsl (.brdf.hlsl, .hlsl with VSMain/PSMain), "
         "brdf-explorer (.brdf), d3d9 (.d3d9.json: D3DMATERIAL9, the scene's D3DLIGHT9, render "
         "states and the OpenGL equivalent, each fitted to the image its fixed-function pipeline "
         "draws, with that image's in-scene error, linear and display-referred), mitsuba (.xml: the "
-        "toolkit's exact brdf_<model> plugin, and for ggx, gltf and ggx-two-lobe the closest "
+        "toolkit's exact brdf_<model> plugin, and for ggx, ggx-f82, gltf and ggx-two-lobe the closest "
         "built-in Mitsuba BSDF in a comment, its in-scene error rendered and printed), "
         "gltf (.gltf: a glTF 2.0 asset with the material on a UV sphere; it exports the "
-        "gltf and gltf-clearcoat records and names the records it skips).",
+        "gltf and gltf-clearcoat records and names the records it skips), materialx (.mtlx: "
+        "an OpenPBR Surface, and gltf_pbr for glTF records, the mapping in its doc strings; "
+        "lambert, ggx, ggx-f82, gltf, gltf-clearcoat and ggx-two-lobe records), usd (.usda: a "
+        "UsdPreviewSurface bound to a sphere, its in-scene error in --scene measured, written "
+        "and printed; the same records).",
     )
     parser.add_argument("params", metavar="PARAMS_JSON", help="params.json of a fit")
     parser.add_argument("--format", required=True, choices=tuple(FORMATS))
@@ -31,7 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--model", default=None,
                         help="only this model's records, or these models' (a comma list)")  # fmt: skip
     parser.add_argument("--scene", default="three-lights",
-                        help="the d3d9 export's scene; for mitsuba, the scene(s), a comma list, "
+                        help="the d3d9 and usd exports' scene; for mitsuba, the scene(s), a comma list, "
                         "the built-in substitution is measured in (default three-lights)")  # fmt: skip
     parser.add_argument("--spp", type=options.spp, default=16,
                         help="mitsuba: samples per pixel of the substitution renders, 1 to 65536 "
@@ -96,6 +101,10 @@ def run(args: argparse.Namespace) -> int:
     for r in results:
         line = f"{r.material:<24} {r.model:<18} {len(r.paths)} file(s)"
         print(line)
+        preview = r.info.get("preview")
+        if preview:
+            print(f"  UsdPreviewSurface in {preview['scene']}: rel. L2 {preview['relative_l2']:.4f}, "
+                  f"PSNR {preview['psnr']:.1f} dB against the fitted model")  # fmt: skip
         for api, info in (("d3d9", r.info), ("opengl", r.info.get("opengl"))):
             if info and "relative_l2" in info:
                 print(f"  {api:<6} in {spec.name}: {_fixed_function_line(info)}")
