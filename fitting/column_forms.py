@@ -13,9 +13,11 @@ w = (1 - wo.h)^5, V(alpha) = D G2 / (4 cos_i cos_o) the GGX lobe of `brdf.microf
 - `ggx-f82`: Schlick's F with MaterialX's F82 tint, F = S(mu) - (1 - F82) S(mu_bar) k(mu),
   S = F0 + (1 - F0) w, k = mu (1 - mu)^6 / (mu_bar (1 - mu_bar)^6), mu = wo.h, mu_bar = 1/7.
   ks F = p + q w - r k with p = ks F0, q = ks (1 - F0), r = (1 - F82) ks S(mu_bar) =
-  (1 - F82)(p + w_bar q): columns (1/pi, V, w V, -k V) with kd, p, q, r >= 0 and F82 <= 1
-  as r <= p + w_bar q (w_bar = (1 - mu_bar)^5), a cone, not a box (`box_qp.Layout.rows`).
-  So all of ks, F0 and F82 come in closed form, and only the roughness is searched.
+  (1 - F82)(p + w_bar q): columns (1/pi, V, w V, -k V) with kd, p, q, r >= 0 (F82 <= 1) and
+  r <= (1 - 25/49)(p + w_bar q) (F82 >= 25/49, where the model's F is >= 0 for every F0 and
+  its clamp at 0 never acts; w_bar = (1 - mu_bar)^5): a cone, not a box
+  (`box_qp.Layout.rows`). So ks, F0 and F82 all come in closed form, and only the
+  roughness is searched.
 - `gltf` (Appendix B): with F_d = 0.04 + 0.96 w and m = metallic,
   f = base_color A + O,  A = (1 - m)(1 - F_d)/pi + m (1 - w) V,  O = ((1 - m) F_d + m w) V,
   base_color in [0, 1] per channel; shape: metallic, roughness (alpha = roughness^2).
@@ -36,6 +38,7 @@ from collections.abc import Mapping
 import jax.numpy as jnp
 
 from brdf import ggx_d, smith_visibility
+from brdf.ggx_f82 import NONNEGATIVE_F82
 from brdf.gltf import ALPHA_FLOOR, DIELECTRIC_F0
 
 from . import jets
@@ -164,8 +167,15 @@ def base_color_coefficients(params: Mapping) -> tuple:
 
 ALBEDOS = Layout((True, True, True), (UNBOUNDED,) * 3)
 """kd, ks f0, ks (1 - f0): RGB, >= 0."""
-ALBEDOS_AND_TINT = Layout((True,) * 4, (UNBOUNDED,) * 4, rows=((0.0, 1.0, F82_W_BAR, -1.0),))
-"""kd, p = ks f0, q = ks (1 - f0), r = (1 - F82) ks S(mu_bar): RGB, >= 0, r <= p + w_bar q."""
+F82_LOWEST = NONNEGATIVE_F82
+"""The fits' lowest f82: from it up, F >= 0 for every f0, so the model's clamp of F at 0 never
+acts and ks F is exactly linear in (p, q, r)."""
+ALBEDOS_AND_TINT = Layout(
+    (True,) * 4, (UNBOUNDED,) * 4,
+    rows=((0.0, 1.0 - F82_LOWEST, (1.0 - F82_LOWEST) * F82_W_BAR, -1.0),),
+)  # fmt: skip
+"""kd, p = ks f0, q = ks (1 - f0), r = (1 - F82) ks S(mu_bar): RGB, >= 0, and
+r <= (1 - F82_LOWEST)(p + w_bar q), that is f82 >= F82_LOWEST."""
 ALBEDOS_AND_COAT = Layout((True, True, True, False), (UNBOUNDED,) * 4)
 """kd, ks f0, ks (1 - f0) (RGB) and the grey coat weight, >= 0."""
 BASE_COLOR = Layout((True,), (1.0,))

@@ -14,6 +14,7 @@ from brdf import MODELS
 from brdf.errors import FitError, InvalidParameterError, UnknownNameError
 from brdf.samples import Samples
 from fitting import SOLVERS, FitOptions, fit
+from fitting.column_forms import F82_LOWEST
 from fitting.separable import SEPARABLE_FORMS
 from fitting.transforms import model_transforms
 
@@ -32,6 +33,13 @@ TRUTH = {
         "ks": (0.2, 0.3, 0.4),
         "roughness": 0.15,
         "f0": (0.9, 0.5, 0.1),
+    },
+    "ggx-f82": {
+        "kd": (0.1, 0.1, 0.1),
+        "ks": (0.9, 0.9, 0.9),
+        "roughness": 0.15,
+        "f0": (0.55, 0.55, 0.57),
+        "f82": (0.6, 0.6, 0.65),
     },
     "gltf": {"base_color": (0.9, 0.6, 0.3), "metallic": 0.3, "roughness": 0.4},
     "gltf-clearcoat": {
@@ -91,6 +99,8 @@ def test_separable_form_matches_model_eval(name):
     rng_params = {
         k: rng.uniform(0.05, 0.95, np.shape(v)) for k, v in model.default_params().items()
     }
+    if "f82" in rng_params:  # the form's range: f82 >= 25/49, where the model's F >= 0
+        rng_params["f82"] = rng.uniform(F82_LOWEST, 0.95, 3)
     with jax.enable_x64(True):
         p = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in rng_params.items()}
         expected = np.asarray(model.eval(p, jnp.asarray(wi), jnp.asarray(wo)))
@@ -132,8 +142,9 @@ def test_fit_recovers_scattered_samples(name):
     assert result.status == "converged", result.message
     close(result, TRUTH[name], 1e-5)
     assert result.loss < 1e-12 and result.rmse < 1e-6 and result.relative_error < 1e-5
-    extra = 2 if name == "ggx-two-lobe" else 0  # its two starts from the one-lobe ggx fit
-    assert result.restarts == 1 + 2 + extra or name == "lambert"
+    # the data-driven start, two seeded ones, a column search's grid starts (at most 3), and
+    # for two lobes the two from the measured lobe
+    assert 1 + 2 <= result.restarts <= 1 + 2 + 3 + 2 or name == "lambert"
     assert result.restarts_agreed >= 1
 
 
