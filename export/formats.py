@@ -15,9 +15,8 @@ from types import MappingProxyType
 
 from brdf import DataFormatError, InvalidParameterError, OutputError, UnknownNameError, get_model
 
-PBR_MODELS = ("lambert", "ggx", "ggx-f82", "gltf", "gltf-clearcoat", "ggx-two-lobe")
-"""The models the MaterialX (OpenPBR) and USD (UsdPreviewSurface) exports take: those with a
-GGX lobe or none (the Phong family and Beckmann's Torrance-Sparrow have no such lobe)."""
+from .pbr_models import PBR_MODELS
+
 _ELSEWHERE = {
     "gltf": " (ggx, ggx-f82, ggx-two-lobe and lambert records: --format materialx or usd)",
 }

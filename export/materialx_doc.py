@@ -54,7 +54,7 @@ import numpy as np
 
 from brdf import InvalidParameterError, get_model
 
-from .formats import PBR_MODELS
+from .pbr_models import PBR_MODELS
 
 MATERIALX_MODELS = PBR_MODELS
 """The models whose records the MaterialX export takes (the Phong family and Beckmann's

@@ -45,7 +45,7 @@ import numpy as np
 
 from brdf import InvalidParameterError, get_model
 
-from .formats import PBR_MODELS
+from .pbr_models import PBR_MODELS
 
 SPHERE_RINGS = 32
 SPHERE_SEGMENTS = 64
