@@ -7,6 +7,7 @@ import argparse
 from brdf.errors import InvalidParameterError
 
 from . import options
+from .photo_options import add_exposure_options
 
 DESCRIPTION = """\
 Fit each model to photographs of one object in known scenes; write DIR/params.json, .csv
@@ -52,16 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "as `brdf-fit render --reference` does to compare")  # fmt: skip
     parser.add_argument("--method", choices=("samples", "render"), default="samples",
                         help="samples (one light per image; default) or render")  # fmt: skip
-    exposure = parser.add_mutually_exclusive_group()
-    exposure.add_argument("--exposure", type=options.finite("--exposure", 1e-30), default=None,
-                          metavar="K", help="pixel = K * radiance (default 1)")  # fmt: skip
-    exposure.add_argument("--white-reference", default=None, metavar="IMAGE[@SCENE]",
-                          help="image of a white diffuse sphere in the same set-up")  # fmt: skip
-    parser.add_argument("--white-albedo", type=options.finite("--white-albedo", 1e-6, 1.0),
-                        default=0.99, help="albedo of the white reference (default 0.99)")  # fmt: skip
-    parser.add_argument("--saturation", type=options.finite("--saturation", 1e-30), default=None,
-                        help="clip level in linear units (default: 1.0 for PNG/JPEG, a "
-                        "clipped plateau for EXR)")  # fmt: skip
+    add_exposure_options(parser)
     parser.add_argument("--steps", type=options.count("--steps", 1, 100000), default=150,
                         help="render method: Adam steps (default 150)")  # fmt: skip
     parser.add_argument("--spp", type=options.spp, default=16,
