@@ -116,3 +116,42 @@ def builtin_note(model_name: str) -> str:
         "not KHR_materials_clearcoat's GGX)",
     }
     return notes.get(name, f"none: stock Mitsuba has no textured counterpart of {name}")
+
+
+def textured_file_text(
+    model_name: str, maps: Mapping[str, str], normal: str | None, stem: str
+) -> str:
+    """A file of the textured plugin element (active) and the closest built-in one (inside a
+    comment, same id: uncomment it and delete the plugin element for stock Mitsuba)."""
+    model = get_model(model_name)
+    plugin = textured_plugin_xml(model.name, maps, normal, bsdf_id=stem)
+    builtin = textured_builtin_xml(model.name, maps, normal, bsdf_id=stem)
+    head = (
+        f"<!-- {stem.replace('--', '- -')}: spatially varying {model.name} fit, bitmap maps "
+        "(linear, nearest texel, row 0 at v = 0), paths relative to this file.\n"
+        f"     Active: the toolkit's {textured_plugin_name(model.name)} (call "
+        "scenes.svbrdf.register_svbrdf_plugins() first).\n"
+    )
+    if builtin is None:
+        return head + f"     Built-in: {builtin_note(model.name)}. -->\n" + plugin
+    name = BUILTIN[model.name]
+    return (
+        head
+        + f"     For stock Mitsuba: the closest built-in BSDF, {name}, is commented out below with "
+        f"the same id ({builtin_note(model.name)}). -->\n"
+        + plugin
+        + f"<!-- built-in {name}:\n{builtin.replace('--', '-&#45;')}-->\n"
+    )
+
+
+def write_textured_mitsuba(
+    out_dir, stem: str, model_name: str, maps: Mapping[str, str], normal: str | None = None
+) -> list:
+    """Write ``<stem>.xml`` (`textured_file_text`) into `out_dir`, which exists; ``[path]``."""
+    from pathlib import Path
+
+    from brdf.outputs import write_text_atomic
+
+    path = Path(out_dir) / f"{stem}.xml"
+    write_text_atomic(path, textured_file_text(model_name, maps, normal, stem))
+    return [path]
