@@ -25,6 +25,7 @@ COMMANDS = (
     "fit",
     "fit-images",
     "capture",
+    "fit-svbrdf",
     "render",
     "export",
     "raster",
