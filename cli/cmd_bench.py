@@ -8,6 +8,7 @@ import os
 import sys
 
 from brdf import MODELS
+from brdf.errors import InvalidParameterError
 from fitting import PRECISIONS, SOLVERS
 
 from . import options
@@ -53,6 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--json", metavar="FILE", help="write the records as JSON")
     parser.add_argument("--cache-dir", metavar="DIR",
                         help="persistent compilation cache (default ~/.cache/brdf-fit/jax)")  # fmt: skip
+    options.add_cluster_options(parser)
     parser.set_defaults(func=run)
 
 
@@ -60,6 +62,11 @@ def run(args: argparse.Namespace) -> int:
     from brdf import parse_model_list
 
     models = parse_model_list(args.models)  # before JAX loads
+    on_cluster = args.workers is not None or args.scheduler is not None
+    if on_cluster and args.no_catalog:
+        raise InvalidParameterError(
+            "--workers and --scheduler run the catalog run's tasks (drop --no-catalog)"
+        )
     from brdf.outputs import write_text_atomic
     from fitting import FitOptions, enable_compilation_cache
     from studies.bench import bench_markdown, run_bench, synthesize_bench_table
@@ -88,7 +95,11 @@ def run(args: argparse.Namespace) -> int:
     catalog = None
     if not args.no_catalog:
         materials = QUICK_CATALOG if args.quick else None
-        catalog = run_catalog_bench(materials, names, stride=QUICK_STRIDE if args.quick else 1)
+        catalog_stride = QUICK_STRIDE if args.quick else 1
+        if on_cluster:  # one task per material; the timings above stay in this process
+            catalog = _cluster_catalog(materials, names, catalog_stride, args)
+        else:
+            catalog = run_catalog_bench(materials, names, stride=catalog_stride)
     if args.json:
         out = {"models": [r.to_record() for r in records],
                "pair": None if pair is None else pair.to_record(),
@@ -102,6 +113,18 @@ def run(args: argparse.Namespace) -> int:
     print(bench_markdown(records), end="")
     if pair is not None:
         print(pair_line(pair), end="")
-    if catalog is not None:
+    if catalog is not None and on_cluster:
+        from studies.cluster.bench import cluster_catalog_markdown
+
+        print(cluster_catalog_markdown(catalog), end="")
+    elif catalog is not None:
         print(catalog_markdown(catalog), end="")
     return 0
+
+
+def _cluster_catalog(materials, names, stride: int, args: argparse.Namespace):
+    """The catalog run as one task per material on --workers / --scheduler."""
+    from studies.cluster.bench import run_catalog_bench_distributed
+
+    with options.cluster(args) as client:
+        return run_catalog_bench_distributed(materials, names, client=client, stride=stride)

@@ -40,6 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--slice-scale", choices=("cbrt", "log"), default="cbrt")
     parser.add_argument("--out-dir", required=True, help="report directory, e.g. reports/NAME")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    options.add_cluster_options(parser)
     parser.set_defaults(func=run)
 
 
@@ -65,12 +66,28 @@ def run(args: argparse.Namespace) -> int:
         scenes = []
     if scenes:
         parse_scene_list(scenes)
-    from fitting import enable_compilation_cache
-    from studies.report import build_report
+    on_cluster = args.workers is not None or args.scheduler is not None
+    if not on_cluster:  # this process fits (on a cluster, the workers turn on their caches)
+        from fitting import enable_compilation_cache
 
-    enable_compilation_cache()
-    report = build_report(
+        enable_compilation_cache()
+    with options.cluster(args) as client:  # one task per material, or all in this process
+        report = _build(materials, models, scenes, args, client)
+    if not args.quiet:
+        print(report.summary)
+        failed = [m.material for m in report.materials if m.errors]
+        if failed:
+            print(f"materials with errors (see the report): {', '.join(failed)}")
+        print(f"wrote {report.index_html} and {report.index_md} in {report.total_s:.1f} s")
+    return 0
+
+
+def _build(materials, models, scenes, args: argparse.Namespace, client):
+    from studies.cluster.reports import build_report_distributed
+
+    return build_report_distributed(
         materials,
+        client=client,
         out_dir=args.out_dir,
         models=models,
         options=options.fit_options(args),
@@ -82,10 +99,3 @@ def run(args: argparse.Namespace) -> int:
         slice_scale=args.slice_scale,
         progress=not args.quiet,
     )
-    if not args.quiet:
-        print(report.summary)
-        failed = [m.material for m in report.materials if m.errors]
-        if failed:
-            print(f"materials with errors (see the report): {', '.join(failed)}")
-        print(f"wrote {report.index_html} and {report.index_md} in {report.total_s:.1f} s")
-    return 0

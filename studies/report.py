@@ -323,11 +323,10 @@ def build_report(
     from tqdm import tqdm
 
     t_start = time.perf_counter()
-    specs = _check_materials(DEFAULT_MATERIALS if materials is None else materials)
-    plan = ReportPlan(
-        tuple(get_model(m).name for m in (DEFAULT_MODELS if models is None else models)),
-        options or FitOptions(), parse_scene_list(scenes) if scenes else (), settings,
-        stride, bin_position, lobe_scale, slice_scale,
+    specs, plan = plan_report(
+        materials, models=models, options=options, scenes=scenes, settings=settings,
+        stride=stride, bin_position=bin_position, lobe_scale=lobe_scale,
+        slice_scale=slice_scale,
     )  # fmt: skip
     out = prepare_output_dir(out_dir)
     steps = len(STAGES) if plan.scenes else len(STAGES) - len(RENDER_STAGES)
@@ -344,9 +343,45 @@ def build_report(
         bar.set_postfix_str("figures")
         reports = [finish() for finish in finishing]
         bar.set_postfix_str("writing")
-        report = _write_report(out, reports, plan.describe(specs), t_start)
+        report = write_report(out, reports, plan.describe(specs), t_start)
         bar.update(1)
     return report
+
+
+def plan_report(
+    materials: Sequence[str] | None = None,
+    *,
+    models: Sequence[str] | None = None,
+    options: FitOptions | None = None,
+    scenes: Sequence[str] | str = DEFAULT_SCENES,
+    settings: RenderSettings = DEFAULT_REPORT_SETTINGS,
+    stride: int = DEFAULT_STRIDE,
+    bin_position: str | None = None,
+    lobe_scale: str = "both",
+    slice_scale: str = "cbrt",
+) -> tuple[tuple[str, ...], ReportPlan]:
+    """The checked materials and the `ReportPlan` of `build_report`'s arguments (the same
+    names and defaults), before any work."""
+    specs = _check_materials(DEFAULT_MATERIALS if materials is None else materials)
+    plan = ReportPlan(
+        tuple(get_model(m).name for m in (DEFAULT_MODELS if models is None else models)),
+        options or FitOptions(), parse_scene_list(scenes) if scenes else (), settings,
+        stride, bin_position, lobe_scale, slice_scale,
+    )  # fmt: skip
+    return specs, plan
+
+
+def report_material(spec: str, plan: ReportPlan, out_dir: str | os.PathLike) -> MaterialReport:
+    """One material's stages, alone: its figures and renders written under `out_dir` (on a
+    drawing thread of its own), its `MaterialReport` returned once they are written. What a
+    task of `studies.cluster.reports` runs on a worker."""
+    from tqdm import tqdm
+
+    with (
+        tqdm(disable=True) as bar,
+        ThreadPoolExecutor(max_workers=1, thread_name_prefix="report-figures") as drawer,
+    ):
+        return _report_material(spec, plan, Path(out_dir), bar, drawer)()
 
 
 def _parameter_table(records: Sequence[Mapping]) -> Table:
@@ -354,9 +389,11 @@ def _parameter_table(records: Sequence[Mapping]) -> Table:
     return Table(tuple(header), tuple(tuple(r) for r in rows))
 
 
-def _write_report(
+def write_report(
     out: Path, reports: Sequence[MaterialReport], settings: Mapping[str, object], t_start: float
 ) -> Report:
+    """The report's pages and tables of `reports` (in their order) under `out`, with
+    `settings` (`ReportPlan.describe`) and the time since `t_start` (``perf_counter``)."""
     files: list[str] = []
     records = [f.to_record() for m in reports for f in m.fits]
     parameter_table = None

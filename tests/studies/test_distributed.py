@@ -228,3 +228,60 @@ def test_cli_interrupt_cancels_and_leaves_no_process(tmp_path):
     assert not (out / "params.json").exists()
     gone, alive = psutil.wait_procs(list(started.values()), timeout=10)
     assert not alive, f"left running: {[p.pid for p in alive]}"
+
+
+def report_files(folder: Path) -> dict[str, bytes]:
+    """A report's files but its pages (they print the measured times)."""
+    return {
+        path.relative_to(folder).as_posix(): path.read_bytes()
+        for path in sorted(folder.rglob("*"))
+        if path.is_file() and path.suffix not in (".html", ".md") or path.name == "errors.md"
+    }
+
+
+def test_cli_report_on_a_scheduler_writes_the_in_process_files(client, tmp_path, capsys):
+    """One task per material: the same fits (wall times aside), metric losses, figures and
+    renders, byte for byte, written here from what the worker sends back."""
+    args = ["report", "--materials", "gold", "--models", "lambert", "--stride", "15",
+            "--scene", "three-lights", "--spp", "2", "--resolution", "16x16",
+            "--lobe-scale", "linear", "--quiet"]  # fmt: skip
+    here, there = tmp_path / "here", tmp_path / "there"
+    assert main([*args, "--out-dir", str(here)]) == 0, capsys.readouterr().err
+    assert main([*args, "--out-dir", str(there), "--scheduler", client.scheduler.address]) == 0
+    ours, theirs = report_files(here), report_files(there)
+    assert sorted(theirs) == sorted(ours)
+    assert "renders/gold/three-lights.compare.png" in theirs
+    for name in ("params.json", "renders/errors.json"):  # records with their wall times
+        records = [json.loads(files.pop(name)) for files in (ours, theirs)]
+        timeless = [[{k: v for k, v in r.items() if not k.endswith("_s")} for r in rs]
+                    for rs in records]  # fmt: skip
+        assert timeless[1] == timeless[0]
+    for name in ("params.csv", "renders/errors.md"):
+        ours.pop(name), theirs.pop(name)
+    assert theirs == ours
+
+
+def test_catalog_bench_runs_as_tasks_timed_on_the_workers(client, cache_dir, capsys):
+    """The catalog run of `bench --scheduler`, one task per material; `--no-catalog` with a
+    cluster is refused (the timings of the models stay in this process)."""
+    from studies.cluster import run_catalog_bench_distributed
+
+    record = run_catalog_bench_distributed(["white-diffuse", "gold"], ["lambert"], client=client,
+                                           stride=15, cache_dir=cache_dir)  # fmt: skip
+    assert (record.tasks, record.fits, record.converged, record.workers) == (2, 2, 2, 2)
+    assert 0 < record.task_cpu_s and 0 < record.synthesis_s < record.task_wall_s
+    assert main(["bench", "--no-catalog", "--workers", "2"]) == 2
+    assert "drop --no-catalog" in capsys.readouterr().err
+
+
+def test_report_and_bench_modules_import_no_dask():
+    """Dask loads only when a client is opened (`open_client`, the same path as `fit`'s,
+    whose in-process run `tests/cli/test_startup.py` checks)."""
+    probe = (
+        "import sys, cli.cmd_report, cli.cmd_bench, studies.cluster.reports, "
+        "studies.cluster.bench\nprint(sorted(m for m in ('dask', 'distributed') if m in sys.modules))"
+    )
+    result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                            timeout=120)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines()[-1] == "[]"
