@@ -8,6 +8,7 @@ from export import SHADINGS
 from scenes.raster import LIGHTINGS
 
 from . import options
+from .svbrdf_relight import is_svbrdf_fit, run_relight
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -21,8 +22,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "raster | Mitsuba | error figures; --mach-bands adds the flat | Gouraud | pixel study of "
         "the low-poly sphere.",
     )
-    parser.add_argument("--fit", required=True, metavar="PARAMS_JSON", help="params.json of a fit")
-    parser.add_argument("--scene", default="three-lights", help="scene (default three-lights)")
+    parser.add_argument("--fit", required=True, metavar="PARAMS_JSON",
+                        help="params.json of a fit, or svbrdf.json of fit-svbrdf")  # fmt: skip
+    parser.add_argument("--scene", default="three-lights",
+                        help="scene (default three-lights); with an svbrdf.json fit, the "
+                        "capture folder (its held_out_KK pairs)")  # fmt: skip
     parser.add_argument("--shading", choices=SHADINGS, default="pixel")
     parser.add_argument("--lighting", choices=LIGHTINGS, default="physical")
     parser.add_argument("--material", default=None, help="only this material's records")
@@ -43,6 +47,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if is_svbrdf_fit(args.fit):
+        return run_relight(args, args.scene, [args.model] if args.model else None, "raster")
     from export import select_records
     from fitting import read_params
     from scenes.raster import RasterOptions

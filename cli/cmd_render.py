@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from . import options
+from .svbrdf_relight import is_svbrdf_fit, run_relight
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -15,8 +16,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "tabulated plugin) and each fitted model with equal seed and spp; write per-image EXR and "
         "PNG, one side-by-side PNG per scene, and OUT/errors.json + errors.md.",
     )
-    parser.add_argument("--reference", required=True, metavar="MATERIAL_OR_FILE")
-    parser.add_argument("--fit", required=True, metavar="PARAMS_JSON", help="params.json of a fit")
+    parser.add_argument("--reference", required=True, metavar="MATERIAL_OR_FILE",
+                        help="catalog material or MERL file; with an svbrdf.json fit, the "
+                        "capture folder (its held_out_KK pairs)")  # fmt: skip
+    parser.add_argument("--fit", required=True, metavar="PARAMS_JSON",
+                        help="params.json of a fit, or svbrdf.json of fit-svbrdf")  # fmt: skip
     parser.add_argument("--models", default=None, help="comma list (default: all in the params)")
     parser.add_argument(
         "--scene",
@@ -42,6 +46,8 @@ def run(args: argparse.Namespace) -> int:
     from scenes.specs import check_reference
 
     models = [m.name for m in parse_model_list(args.models)] if args.models else None
+    if is_svbrdf_fit(args.fit):
+        return run_relight(args, args.reference, models, "render")
     check_output_dir(args.out_dir)
     check_reference(args.reference)
     if args.scene:

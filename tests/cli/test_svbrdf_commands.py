@@ -116,3 +116,39 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(stage, tmp_path, capsy
         assert not out.exists()
     assert main(["capture", "marble", "--out-dir", str(tmp_path / "c")]) == 2
     assert "brdf-fit materials --spatial" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["render", "raster"])
+def test_render_and_raster_draw_the_fit_under_held_out_lights(fitted, stage, tmp_path, command):
+    out = tmp_path / command
+    where = "--reference" if command == "render" else "--scene"
+    args = [command, "--fit", str(fitted / "svbrdf.json"), where, str(stage), "--out-dir", str(out)]
+    assert main(args) == 0
+    record = json.loads((out / "relight.json").read_text())
+    assert list(record) == sorted(record) and record["method"] == command
+    assert [r["light"] for r in record["images"]] == ["held_out_00"]
+    # 8 lights at 4 spp leave a few texels' roughness loose: a smoke test, docs/svbrdf.md measures
+    assert record["models"]["gltf"]["min_psnr"] > 20.0, record["models"]
+    assert (out / f"held_out_00.{command}.png").is_file()
+    image = read_exr(out / f"held_out_00.gltf.{command}.exr")
+    assert image.shape == (SIZE, SIZE, 3) and np.all(np.isfinite(image))
+
+
+def test_a_sample_without_uvs_is_one_line_exit_2(stage, tmp_path, capsys):
+    mesh = tmp_path / "plane.ply"
+    mesh.write_text(
+        "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+        "property float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n"
+        "-1 -1 0\n1 -1 0\n1 1 0\n-1 1 0\n3 0 1 2\n3 0 2 3\n"
+    )
+    text = (stage / "light_00.xml").read_text()
+    scene = tmp_path / "no_uv.xml"
+    scene.write_text(text.replace('<shape type="rectangle" id="sample">',
+                                  f'<shape type="ply" id="sample"><string name="filename" '
+                                  f'value="{mesh}"/>'))  # fmt: skip
+    out = tmp_path / "out"
+    code = main(["fit-svbrdf", f"{stage / 'light_00.exr'}@{scene}", "--texture-size", "8",
+                 "--out-dir", str(out)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and "no texture coordinates" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
