@@ -51,6 +51,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--no-catalog", action="store_true",
                         help="skip the catalog run (fit --catalog with the benched models; "
                         "--quick: two materials at stride 8)")  # fmt: skip
+    parser.add_argument("--texels", type=options.count("--texels", 0, 4096), default=None, metavar="T",
+                        help="texels per side of the per-texel fit's run (texels/s; default 64, "
+                        "--quick: 0; 0 skips it)")  # fmt: skip
     parser.add_argument("--json", metavar="FILE", help="write the records as JSON")
     parser.add_argument("--cache-dir", metavar="DIR",
                         help="persistent compilation cache (default ~/.cache/brdf-fit/jax)")  # fmt: skip
@@ -62,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
     from brdf import parse_model_list
 
     models = parse_model_list(args.models)  # before JAX loads
+    if args.texels is not None and 0 < args.texels < 4:
+        raise InvalidParameterError(f"--texels must be 0 or 4 to 4096, got {args.texels}")
     on_cluster = args.workers is not None or args.scheduler is not None
     if on_cluster and args.no_catalog:
         raise InvalidParameterError(
@@ -100,8 +105,15 @@ def run(args: argparse.Namespace) -> int:
             catalog = _cluster_catalog(materials, names, catalog_stride, args)
         else:
             catalog = run_catalog_bench(materials, names, stride=catalog_stride)
+    texels = args.texels if args.texels is not None else (0 if args.quick else 64)
+    texel_record = None
+    if texels:
+        from studies.bench_texels import run_texel_bench
+
+        texel_record = run_texel_bench(texels)
     if args.json:
         out = {"models": [r.to_record() for r in records],
+               "texels": None if texel_record is None else texel_record.to_record(),
                "pair": None if pair is None else pair.to_record(),
                "catalog": None if catalog is None else catalog.to_record()}  # fmt: skip
         write_text_atomic(args.json, json.dumps(out, sort_keys=True, indent=2) + "\n")
@@ -113,6 +125,10 @@ def run(args: argparse.Namespace) -> int:
     print(bench_markdown(records), end="")
     if pair is not None:
         print(pair_line(pair), end="")
+    if texel_record is not None:
+        from studies.bench_texels import texel_line
+
+        print(texel_line(texel_record), end="")
     if catalog is not None and on_cluster:
         from studies.cluster.bench import cluster_catalog_markdown
 
