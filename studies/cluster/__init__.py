@@ -10,6 +10,7 @@ one task per data set or material, on a `LocalCluster` or any scheduler, or in t
 - `reports`: `build_report_distributed`, the report with one task per material.
 - `bench`: `run_catalog_bench_distributed`, the catalog benchmark with one task per
   material, timed on the workers.
+- `texels`: `tile_mapper`, `fit-svbrdf`'s tiles of texels as tasks.
 
 Names load on first use (`brdf.lazy_names`); Dask is imported only when a client is opened.
 """
@@ -32,6 +33,7 @@ _SOURCES: dict[str, tuple[str, ...]] = {
         "open_client",
         "use_caches",
     ),
+    "texels": ("tile_mapper",),
 }
 
 __getattr__, __dir__, __all__ = package_names(__name__, _SOURCES)
