@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from brdf.errors import InvalidParameterError
+
 from . import options
 from .cmd_fit_images import _pairs as _scene_pairs
 from .photo_options import add_exposure_options
@@ -72,6 +74,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--no-export", action="store_true", help="maps and svbrdf.json only")
     parser.add_argument("--out-dir", required=True)
     parser.add_argument("--quiet", action="store_true")
+    options.add_cluster_options(parser)
     parser.set_defaults(func=run)
 
 
@@ -98,6 +101,11 @@ def run(args: argparse.Namespace) -> int:
     from scenes.specs import check_scene
 
     models = [m.name for m in parse_model_list(args.models)]
+    on_cluster = args.workers is not None or args.scheduler is not None
+    if on_cluster and args.basis:
+        raise InvalidParameterError(
+            "--basis fits run in this process (no --workers or --scheduler)"
+        )
     pairs = _pairs(args.images, args.scene)
     white = (
         _pairs([args.white_reference], args.scene or pairs[0][1])[0]
@@ -124,8 +132,10 @@ def run(args: argparse.Namespace) -> int:
                            normals=args.normals, precision=args.precision),
     )  # fmt: skip
     enable_compilation_cache()
-    fit = fit_svbrdf(pairs, models, settings, exposure=args.exposure, white_reference=white,
-                     white_albedo=args.white_albedo, devices=devices)  # fmt: skip
+    with options.cluster(args) as client:  # one task per tile of texels, or all here
+        fit = fit_svbrdf(pairs, models, settings, exposure=args.exposure, white_reference=white,
+                         white_albedo=args.white_albedo, devices=devices,
+                         map_tiles=_tile_mapper(client))  # fmt: skip
     exports = {} if args.no_export else export_svbrdf(fit, args.out_dir)
     path, _ = write_svbrdf(fit, args.out_dir, exports=exports)
     if not args.quiet:
@@ -140,3 +150,12 @@ def run(args: argparse.Namespace) -> int:
             print(f"selected: {fit.selected or 'none met the tolerance'}")
         print(f"wrote {path}")
     return 0
+
+
+def _tile_mapper(client):
+    """The tiles' tasks on --workers / --scheduler (None: on this process's devices)."""
+    if client is None:
+        return None
+    from studies.cluster.texels import tile_mapper
+
+    return tile_mapper(client)

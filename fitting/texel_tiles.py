@@ -211,6 +211,7 @@ def fit_texels(
     devices: Sequence | None = None,
     max_samples: int = MAX_SAMPLES,
     progress: Callable[[int, int], None] | None = None,
+    map_tiles: Callable | None = None,
 ) -> TexelMaps:
     """Fit `model` to every texel of a size x size grid from its samples.
 
@@ -225,6 +226,11 @@ def fit_texels(
     - `devices`: the devices to shard tiles over (None: all JAX sees; one: no sharding).
     - `max_samples`: samples per texel at most (more are thinned evenly).
     - `progress`: called with (tiles done, tiles) after each tile.
+    - `map_tiles`: fits the tiles elsewhere instead of on `devices`:
+      ``map_tiles(model, tiles, options)`` takes the tiles' `Tile`s (a lazy iterator, in
+      order) and yields ``(tile number, fit_tile(model, tile, options))`` as each
+      completes (`studies.cluster.texels`: one task per tile on a Dask cluster). The
+      neighbour passes stay on the first of `devices`.
 
     **Returns:**
 
@@ -237,7 +243,15 @@ def fit_texels(
     devices = list(jax.devices() if devices is None else devices)
     indices = make_tiles(texel, size * size, options, max_samples=max_samples)
     arrays = [np.asarray(x, dtype=np.float64) for x in (wi, wo, y, a)]
-    fits = _fit_tiles(model, indices, arrays, options, devices, progress)
+    if map_tiles is None:
+        fits = _fit_tiles(model, indices, arrays, options, devices, progress)
+    else:
+        fits = [None] * len(indices)
+        tiles = (tile_arrays(index, *arrays) for index in indices)
+        for done, (k, fit) in enumerate(map_tiles(model, tiles, options), start=1):
+            fits[k] = fit
+            if progress is not None:
+                progress(done, len(indices))
     maps = assemble(model, size, indices, fits)
     for _ in range(NEIGHBOUR_PASSES):
         maps, improved = _neighbour_pass(model, maps, indices, fits, arrays, options, devices[0])

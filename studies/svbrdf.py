@@ -89,6 +89,7 @@ def fit_svbrdf(
     white_albedo: float = DEFAULT_WHITE_ALBEDO,
     devices=None,
     progress=None,
+    map_tiles=None,
 ) -> SVBRDFFit:
     """Fit each model to every texel of a sample photographed under known lights.
 
@@ -103,6 +104,8 @@ def fit_svbrdf(
     - `exposure`, `white_reference`, `white_albedo`: as `studies.image_fit.fit_images`.
     - `devices`: JAX devices to shard the texels over (None: every device JAX sees).
     - `progress`: called with (model, tiles done, tiles).
+    - `map_tiles`: fits the tiles elsewhere (`fitting.texel_tiles.fit_texels`'s; a Dask
+      cluster's, `studies.cluster.texels.tile_mapper`); not with `settings.basis`.
 
     **Returns:**
 
@@ -117,6 +120,8 @@ def fit_svbrdf(
         raise InvalidParameterError("no model given")
     if not images:
         raise InvalidParameterError("no images given")
+    if settings.basis and map_tiles is not None:
+        raise InvalidParameterError("basis fits run in this process (no cluster)")
     t0 = time.perf_counter()
     views = read_views(images, settings.texture_size, object_id=settings.object_id,
                        saturation=settings.saturation, keep_edges=settings.keep_edges)  # fmt: skip
@@ -142,7 +147,8 @@ def fit_svbrdf(
                                           settings.basis, seed=settings.seed, devices=devices)  # fmt: skip
         else:
             maps = fit_texels(name, *arrays, settings.texture_size, settings.texel, devices=devices,
-                              max_samples=settings.max_samples, progress=report)  # fmt: skip
+                              max_samples=settings.max_samples, progress=report,
+                              map_tiles=map_tiles)  # fmt: skip
         timings[f"{name}_s"] = time.perf_counter() - t
         fitted.append(maps)
         if settings.select and maps.relative_error() <= settings.tolerance:
