@@ -285,3 +285,44 @@ def test_report_and_bench_modules_import_no_dask():
                             timeout=120)  # fmt: skip
     assert result.returncode == 0, result.stderr
     assert result.stdout.splitlines()[-1] == "[]"
+
+
+def test_fit_texels_as_tile_tasks_equals_in_process(client, cache_dir):
+    """`fit-svbrdf`'s tiles as tasks (`tile_mapper`): the maps of an in-process fit, to the
+    last digit, in tile order, the tiles' progress counted as they complete. (Lambert, whose
+    kernels compile fastest: the tasks run the same `fit_tile` whatever the model.)"""
+    from fitting.texel_tiles import fit_texels
+    from fitting.texels import TexelOptions
+    from studies.cluster import tile_mapper
+
+    rng = np.random.default_rng(3)
+    size, count = 5, 12
+    texel = np.repeat(np.arange(size * size - 2), count)  # two texels without samples
+    wi, wo = (rng.normal(size=(texel.size, 3)) for _ in range(2))
+    for w in (wi, wo):
+        w[:, 2] = np.abs(w[:, 2]) + 0.3
+        w /= np.linalg.norm(w, axis=1, keepdims=True)
+    albedo = np.repeat(rng.uniform(0.1, 0.9, (size * size - 2, 3)), count, axis=0)
+    y = albedo / np.pi * wi[:, 2:3] * rng.uniform(0.95, 1.05, (texel.size, 1))
+    arrays = (texel, wi, wo, y, np.ones(texel.size), size)
+    options = TexelOptions(compile="quick", chunk=6)
+    use_caches(cache_dir)  # compiled here, loaded there
+    here = fit_texels("lambert", *arrays, options)
+    done = []
+    there = fit_texels("lambert", *arrays, options, progress=lambda k, n: done.append((k, n)),
+                       map_tiles=tile_mapper(client, cache_dir=cache_dir))  # fmt: skip
+    assert done == [(k, 4) for k in range(1, 5)]
+    assert here.status_counts()["undetermined"] == 2
+    for name in ("normal", "loss", "energy", "count", "steps", "status", "z"):
+        np.testing.assert_array_equal(getattr(there, name), getattr(here, name), err_msg=name)
+    for key in here.params:
+        np.testing.assert_array_equal(there.params[key], here.params[key], err_msg=key)
+        np.testing.assert_array_equal(there.stderr[key], here.stderr[key], err_msg=key)
+
+
+def test_cli_fit_svbrdf_basis_on_a_cluster_is_refused(tmp_path, capsys):
+    code = main(["fit-svbrdf", "light_00.exr", "--basis", "2", "--workers", "2",
+                 "--out-dir", str(tmp_path / "out")])  # fmt: skip
+    assert code == 2
+    assert "--basis fits run in this process" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
