@@ -31,5 +31,12 @@ def run_relight(args: argparse.Namespace, capture: str, models, method: str) -> 
         for model, s in result.summary.items():
             print(f"{model:<16} held-out mean PSNR {s['mean_psnr']:.2f} dB, "
                   f"lowest {s['min_psnr']:.2f} dB over {s['lights']} lights")  # fmt: skip
+        for model, errors in result.truth.items():
+            maps = ", ".join(f"{k} {v['rmse']:.3g}" for k, v in errors.items() if "rmse" in v)
+            line = f"{model:<16} maps against the truth: RMSE {maps}"
+            if "normal_deg" in errors:
+                n = errors["normal_deg"]
+                line += f"; normals median {n['median']:.3g} deg, p95 {n['p95']:.3g}, max {n['max']:.3g}"
+            print(line)
         print(f"wrote {len(result.paths)} files under {args.out_dir}")
     return 0

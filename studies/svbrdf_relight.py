@@ -14,7 +14,8 @@ draws the sample with the fit's maps,
 and writes ``OUT/<light>.<model>.<method>.exr`` and ``.png``, a reference | fits | error
 figure ``OUT/<light>.<method>.png``, and ``OUT/relight.json`` (sorted keys): per image the
 RMSE, PSNR (peak: the photograph's maximum) and relative L2, per model the mean and the
-lowest PSNR. Everything is read and checked before anything is written.
+lowest PSNR, and where the capture has its ``truth/`` maps, the fitted maps' errors against
+them (`studies.svbrdf_truth.map_errors`: RMSE per map, normal angles). Everything is read and checked before anything is written.
 """
 
 from __future__ import annotations
@@ -31,17 +32,20 @@ from brdf.errors import DataFormatError, InvalidParameterError
 from brdf.registry import get_model
 
 from .svbrdf_outputs import _clean, read_maps
+from .svbrdf_truth import map_errors
 
 METHODS = ("render", "raster")
 
 
 @dataclass(frozen=True)
 class RelightResult:
-    """Per image: light, model, method, errors and seconds; the summary per model; paths."""
+    """Per image: light, model, method, errors and seconds; the summary per model; the
+    maps' errors against the capture's truth per model (`studies.svbrdf_truth`); paths."""
 
     rows: tuple[dict, ...]
     summary: dict
     paths: tuple[Path, ...]
+    truth: dict
 
 
 def held_out_pairs(capture_dir: str | os.PathLike) -> list[tuple[Path, Path]]:
@@ -78,11 +82,13 @@ def fit_models(fit_json: str | os.PathLike, models: Sequence[str] | None = None)
     return wanted
 
 
-def _seed(capture_dir: Path, scene: Path) -> int:
+def _capture_record(capture_dir: Path) -> dict:
     path = capture_dir / "capture.json"
-    if not path.is_file():
-        return 0
-    settings = json.loads(path.read_text()).get("settings", {})
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def _seed(capture_dir: Path, scene: Path) -> int:
+    settings = _capture_record(capture_dir).get("settings", {})
     k = int(scene.stem.rsplit("_", 1)[-1])
     return int(settings.get("seed", 0)) + 1000 + k
 
@@ -151,9 +157,12 @@ def relight_svbrdf(
         values = [r["psnr"] for r in rows if r["model"] == model]
         summary[model] = {"mean_psnr": float(np.mean(values)), "min_psnr": float(min(values)),
                           "lights": len(values)}  # fmt: skip
+    truth_dir, truth_model = Path(capture_dir) / "truth", _capture_record(Path(capture_dir))
+    truth = {m: map_errors(maps_dir, m, truth_dir, truth_model.get("model")) for m in names}
+    truth = {m: v for m, v in truth.items() if v is not None} if truth_dir.is_dir() else {}
     record = {"fit": str(Path(fit_json)), "capture": str(Path(capture_dir)), "method": method,
-              "images": rows, "models": summary}  # fmt: skip
+              "images": rows, "models": summary, "truth": truth}  # fmt: skip
     path = out / "relight.json"
     text = json.dumps(_clean(record), indent=2, sort_keys=True) + "\n"
     write_text_atomic(path, text)
-    return RelightResult(tuple(rows), summary, (*paths, path))
+    return RelightResult(tuple(rows), summary, (*paths, path), truth)

@@ -130,6 +130,9 @@ def test_render_and_raster_draw_the_fit_under_held_out_lights(fitted, stage, tmp
     # 8 lights at 4 spp leave a few texels' roughness loose: a smoke test, docs/svbrdf.md measures
     assert record["models"]["gltf"]["min_psnr"] > 20.0, record["models"]
     assert (out / f"held_out_00.{command}.png").is_file()
+    truth = record["truth"]["gltf"]  # the capture's truth/ maps beside the fit's
+    assert set(truth) == {"base_color", "metallic", "roughness", "normal_deg"}
+    assert truth["normal_deg"]["median"] < 1.0 and truth["base_color"]["rmse"] < 0.1
     image = read_exr(out / f"held_out_00.gltf.{command}.exr")
     assert image.shape == (SIZE, SIZE, 3) and np.all(np.isfinite(image))
 
