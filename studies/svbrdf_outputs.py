@@ -11,8 +11,10 @@ Per model, under ``OUT/maps/`` (UV space, T x T, row 0 at v = 0, linear):
   its pixels;
 - ``<model>.status.png`` (colours `STATUS_COLOURS`) and ``.status.exr`` (the codes).
 
-Texels that are ``undetermined`` or have ``too few samples`` are filled from their
-neighbours (`fill_from_neighbours`) in every map and texture written: no NaN anywhere.
+Texels without a fit (no sample: no light reaches them, ``undetermined``; or ``too few
+samples``) are filled from their neighbours (`fill_from_neighbours`) in every map and texture
+written: no NaN anywhere. A texel ``undetermined`` in one parameter only (one the images do
+not see) keeps its fit.
 ``OUT/svbrdf.json`` (sorted keys) holds, per model and per map, the statistics, the status
 counts, the texel count and the timings; ``OUT/mask.png`` the images' pixel codes.
 """
@@ -65,8 +67,12 @@ def fill_from_neighbours(values: np.ndarray, known: np.ndarray) -> np.ndarray:
 
 
 def known_texels(maps) -> np.ndarray:
-    """(T, T) texels with a fit (converged or max_steps)."""
-    return (maps.status <= STATUSES.index("max_steps")).reshape(maps.size, maps.size)
+    """(T, T) texels with a fit: samples, not too few, every parameter finite (converged,
+    max_steps, or undetermined in a parameter the images do not see, such as the coat's
+    roughness where there is no coat: its fitted value reproduces the images)."""
+    finite = np.all([np.all(np.isfinite(v), axis=-1) for v in maps.params.values()], axis=0)
+    fitted = (maps.count > 0) & (maps.status != STATUSES.index("too few samples")) & finite
+    return fitted.reshape(maps.size, maps.size)
 
 
 def texture_maps(maps) -> dict[str, np.ndarray]:

@@ -5,7 +5,8 @@
 ``truth/<param>.exr`` of `brdf-fit capture`, texel by texel, where the fit's model is the
 truth's (the material's own model) and the sizes agree: per parameter the RMSE over texels
 and channels, the largest absolute error and the share of texels within 0.01 (parameters are
-in [0, 1]); with a normal map on both sides, the angle between the fitted and the true
+in [0, 1]), over the texels where the truth uses the parameter (`USED_WHERE`: the coat's
+roughness only under a coat); with a normal map on both sides, the angle between the fitted and the true
 normal (degrees: mean, median, 95th percentile, largest). None where they cannot be
 compared (another model, another size, no truth).
 """
@@ -19,6 +20,9 @@ import numpy as np
 from brdf.registry import get_model
 
 from .svbrdf_outputs import read_maps
+
+USED_WHERE = {"clearcoat_roughness": "clearcoat"}
+"""A parameter the images see only where another one (in the truth) is above 0."""
 
 
 def _truth(truth_dir: Path, model: str, size: tuple[int, int]):
@@ -52,10 +56,16 @@ def map_errors(maps_dir, model: str, truth_dir, truth_model: str | None = None) 
     out = {}
     for p in get_model(name).parameters:
         width = 3 if p.colour else 1
-        diff = fitted[p.name][..., :width] - truth[p.name][..., :width]
+        used = np.ones(size, bool)
+        if p.name in USED_WHERE:
+            used = truth[USED_WHERE[p.name]][..., 0] > 0
+        if not np.any(used):
+            continue
+        diff = (fitted[p.name][..., :width] - truth[p.name][..., :width])[used]
         per_texel = np.max(np.abs(diff), axis=-1)
         out[p.name] = {"rmse": float(np.sqrt(np.mean(diff**2))), "max": float(per_texel.max()),
-                       "within_0.01": float(np.mean(per_texel <= 0.01))}  # fmt: skip
+                       "within_0.01": float(np.mean(per_texel <= 0.01)),
+                       "texels": int(np.count_nonzero(used))}  # fmt: skip
     if normal is not None and true_normal is not None:
         cos = np.clip(np.sum(normal * true_normal, axis=-1), -1.0, 1.0)
         angle = np.degrees(np.arccos(cos)).reshape(-1)

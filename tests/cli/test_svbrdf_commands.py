@@ -155,3 +155,18 @@ def test_a_sample_without_uvs_is_one_line_exit_2(stage, tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "no texture coordinates" in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_select_keeps_the_cheapest_model_that_meets_the_tolerance_and_basis_fits(stage, tmp_path):
+    images = sorted(str(p) for p in stage.glob("light_*.exr"))
+    out = tmp_path / "select"
+    assert main(["fit-svbrdf", *images, "--models", "gltf,lambert", "--select", "--tolerance", "10",
+                 "--texture-size", "8", "--no-export", "--out-dir", str(out), "--quiet"]) == 0  # fmt: skip
+    record = json.loads((out / "svbrdf.json").read_text())
+    assert record["selected"] == "lambert" and list(record["models"]) == ["lambert"]
+    out = tmp_path / "basis"
+    assert main(["fit-svbrdf", *images, "--models", "lambert", "--basis", "2", "--texture-size", "8",
+                 "--no-export", "--out-dir", str(out), "--quiet"]) == 0  # fmt: skip
+    record = json.loads((out / "svbrdf.json").read_text())
+    assert record["basis"]["lambert"]["k"] == 2
+    assert record["models"]["lambert"]["status_counts"]["converged"] == 64
