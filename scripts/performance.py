@@ -141,6 +141,7 @@ def catalog_lines(catalog: dict | None) -> list[str]:
 def measure(bench_args: list[str]) -> dict:
     """Run the bench; its records with the machine, load, date, commit and versions."""
     before, code = load(), commit()
+    versions = {p: version(p) for p in ("brdf-fit", "jax", "mitsuba", "scipy")}
     date = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     with tempfile.TemporaryDirectory(prefix="brdf-performance-") as tmp:
         out = Path(tmp) / "bench.json"
@@ -156,7 +157,7 @@ def measure(bench_args: list[str]) -> dict:
         "commit": code,
         "machine": machine(),
         "cores": os.cpu_count(),
-        "versions": {p: version(p) for p in ("brdf-fit", "jax", "mitsuba", "scipy")},
+        "versions": versions,
     }
 
 
