@@ -1,7 +1,7 @@
 """Fitted models as Direct3D 9 fixed-function materials (D3DMATERIAL9 + D3DLIGHT9 + states),
 and the same for OpenGL 1.x (glMaterial + glLight), fitted to what the pipeline draws.
 
-Mapping (derivation in the README). Lights carry radiometric colours divided by an exposure
+Mapping (derivation in docs/realtime.md). Lights carry radiometric colours divided by an exposure
 s: Diffuse = Specular = I / (pi s) (point, spot) or E / (pi s) (directional), Attenuation =
 (0, 0, 1) (1 / d^2), spot Theta = 2 beam width, Phi = 2 cutoff, Falloff fitted to Mitsuba's
 linear-in-angle curve; a constant environment L becomes D3DRS_AMBIENT = L / s, a D3DCOLOR

@@ -46,7 +46,9 @@ def split_sums(problem, params: Mapping, u: Mapping, arrays: Mapping, run):
 
     if problem.form.is_columns:
         vector = np.array([np.asarray(u[n]) for n in problem.search_names])
-        s = sum(run("column-sums", problem, vector, chunk) for chunk in column_search.chunks(arrays))
+        s = sum(
+            run("column-sums", problem, vector, chunk) for chunk in column_search.chunks(arrays)
+        )
         with jax.enable_x64(True):
             gram, h = column_sums.unpack_sums(jax.numpy.asarray(s), problem.form.n_columns)
             return np.asarray(gram), np.asarray(h)

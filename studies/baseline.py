@@ -106,6 +106,11 @@ def _fitted_values(model_name: str, p: Mapping[str, np.ndarray], f: Mapping) -> 
             coat_fresnel = 0.04 + 0.96 * f["schlick"]
             value = value + float(p["coat"]) * coat_fresnel * _ggx(float(p["coat_roughness"]), f)
         return value
+    if model_name == "ggx-f82":  # MaterialX's F82 tint, F = S(mu) - (1 - f82) S(1/7) k(mu) >= 0
+        f0, f82 = p["f0"][:, None], p["f82"][:, None]
+        at_mu_bar = f0 + (1.0 - f0) * (6.0 / 7.0) ** 5
+        fresnel = f0 + (1.0 - f0) * f["schlick"] - (1.0 - f82) * at_mu_bar * f["f82"]
+        return value + p["ks"][:, None] * np.maximum(fresnel, 0.0) * _ggx(float(p["roughness"]), f)
     return value + p["ks"][:, None] * _lobe(model_name, p, f)[None, :]
 
 

@@ -172,11 +172,11 @@ def test_d3drs_ambient_is_a_d3dcolor(tmp_path):
     )
 
 
-def test_readme_states_the_spot_falloff_the_exports_write():
-    """Defect 4: the README's Falloff is the one `d3d_light` writes for three-lights' spot."""
-    text = (ROOT / "README.md").read_text()
+def test_docs_state_the_spot_falloff_the_exports_write():
+    """Defect 4: the docs' Falloff is the one `d3d_light` writes for three-lights' spot."""
+    text = (ROOT / "docs" / "realtime.md").read_text()
     match = re.search(r"Falloff fitted to Mitsuba's curve \((\d+\.\d+) for", text)
-    assert match, "the README names the spot Falloff"
+    assert match, "docs/realtime.md names the spot Falloff"
     rim = [light for light in THREE_LIGHTS if light.kind == "spot"][0]
     written = d3d_light(rim)["Falloff"]
     assert written == best_spot_falloff(math.radians(9.0), math.radians(14.0))
