@@ -82,7 +82,7 @@ def test_select_model_matte_picks_lambert(three_lights):
     assert sel.chosen == "lambert" and sel.met
     assert [c.model for c in sel.candidates] == ["lambert"]
     # the default candidates, cheapest first by the stated shader cost
-    assert sel.untried == ("blinn-phong", "phong", "torrance-sparrow")
+    assert sel.untried == ("blinn-phong", "torrance-sparrow", "ggx", "gltf")
     assert [c.cost for c in sel.candidates] == [SHADER_INSTRUCTIONS["lambert"]]
     assert "chosen: lambert" in "\n".join(sel.lines())
 
