@@ -69,7 +69,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="texels per compiled call (default 4096)")  # fmt: skip
     group.add_argument("--precision", choices=("float64", "float32"), default="float64")
     group.add_argument("--devices", type=options.count("--devices", 1, 1024), default=None,
-                       help="CPU devices to shard the texels over (default: one per core)")  # fmt: skip
+                       help="CPU devices to shard the tiles over (default 1: two devices' "
+                       "concurrent runs have stalled XLA's CPU runtime on large fits)")  # fmt: skip
     options.add_seed(parser)
     parser.add_argument("--no-export", action="store_true", help="maps and svbrdf.json only")
     parser.add_argument("--out-dir", required=True)
@@ -94,8 +95,6 @@ def _pairs(images, scene) -> list[tuple[str, str]]:
 
 
 def run(args: argparse.Namespace) -> int:
-    import os
-
     from brdf import parse_model_list
     from brdf.outputs import check_output_dir
     from scenes.specs import check_scene
@@ -118,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     from fitting import enable_compilation_cache
     from fitting.texel_tiles import use_cpu_devices
 
-    devices = use_cpu_devices(args.devices or min(os.cpu_count() or 1, 8))
+    devices = use_cpu_devices(args.devices or 1)
     from fitting.texels import TexelOptions
     from studies.svbrdf import SVBRDFSettings, fit_svbrdf
     from studies.svbrdf_exports import export_svbrdf
