@@ -26,6 +26,7 @@ import json
 import os
 import re
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -62,8 +63,7 @@ def main(argv=None) -> int:
     size = int(record["texture_size"])
     truth = {p.name: np.asarray(read_exr(capture / "truth" / f"{p.name}.exr"), np.float64)
              for p in model.parameters}  # fmt: skip
-    start_dir = capture / "adam-start"
-    start_dir.mkdir(exist_ok=True)
+    start_dir = Path(tempfile.mkdtemp(prefix="svbrdf-adam-"))  # the constant start maps
     files = {}
     for p in model.parameters:
         files[p.name] = str(start_dir / f"{p.name}.exr")
