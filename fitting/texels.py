@@ -367,7 +367,7 @@ def fit_tile(
     pick = np.concatenate([np.arange(texels), np.zeros(padded - texels, np.int64)])
     arrays = tuple(np.ascontiguousarray(np.asarray(x, dtype)[pick]) for x in tile)
     quick = options.compile == "quick" or (options.compile == "auto" and padded <= QUICK_TEXELS)
-    start, burst, finish = _kernels(name, replace(options, chunk=1), quick)
+    start, burst, finish = _kernels(name, replace(options, chunk=1, compile="auto"), quick)
     q = len(texel_form(name).shape_names) + (2 if options.normals else 0)
     given = np.zeros((padded, q), dtype) if starts is None else np.asarray(starts, dtype)[pick]
     use = np.full(padded, starts is not None)
