@@ -113,6 +113,7 @@ def open_client(
         logging.getLogger("distributed").setLevel(silence_logs)
     with contextlib.ExitStack() as stack:
         if workers is not None:
+            stack.enter_context(_environ_kept(tuple(WORKER_ENV) + NANNY_SETS))
             environ = {f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in WORKER_ENV.items()}
             # read as the nannies are made, and kept for their restarts
             with _interrupt_deferred(), dask.config.set(environ):
@@ -133,6 +134,27 @@ def open_client(
                 ) from None
         stack.callback(_quietly, client.close, timeout=CLOSE_TIMEOUT_S)
         yield client
+
+
+NANNY_SETS = ("PYTHONHASHSEED",)
+"""What Dask's nannies put into this process's environment besides `WORKER_ENV`."""
+
+
+@contextlib.contextmanager
+def _environ_kept(names: tuple[str, ...]):
+    """Give back `names` in ``os.environ`` as they were: Dask's nannies apply their
+    pre-spawn environment to the process that starts them (``os.environ.update`` before
+    each worker starts, restarts included), which would leave ``MALLOC_ARENA_MAX=1`` and a
+    fixed ``PYTHONHASHSEED`` in a notebook's environment and its later subprocesses."""
+    before = {name: os.environ.get(name) for name in names}
+    try:
+        yield
+    finally:
+        for name, value in before.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 def iter_tasks(

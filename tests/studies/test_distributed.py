@@ -56,9 +56,14 @@ def cache_dir(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def client():
+    """Two local workers; closing them gives this process's environment back as it was
+    (Dask's nannies set their workers' variables here)."""
+    names = ("MALLOC_ARENA_MAX", "PYTHONHASHSEED")
+    before = {name: os.environ.get(name) for name in names}
     with open_client(workers=2) as client:
         client.wait_for_workers(2, timeout=60)
         yield client
+    assert {name: os.environ.get(name) for name in names} == before
 
 
 @pytest.fixture(scope="module")
