@@ -203,7 +203,7 @@ def full_grid_table():
     return MERLTable(np.maximum(values, 0), {"material": "noisy"})
 
 
-@pytest.mark.parametrize("name", ["phong", "blinn-phong", "torrance-sparrow"])
+@pytest.mark.parametrize("name", ["blinn-phong", "torrance-sparrow"])  # phong: blinn's path
 def test_fit_shared_grid_rows_equal_the_general_path(name, full_grid_table):
     from fitting.prepare import fit_rows
 
