@@ -214,9 +214,10 @@ def test_cli_interrupt_cancels_and_leaves_no_process(tmp_path):
     """SIGINT to `brdf-fit fit --workers 1` mid-run: exit 130, no tables, and none of the
     processes it started (workers, their helpers) outlives it."""
     out = tmp_path / "out"
-    # full tables, about a second each to measure: the run outlasts the interrupt
-    command = [sys.executable, "-m", "cli", "fit", "--catalog", "--models", "lambert",
-               "--workers", "1", "--out-dir", str(out)]  # fmt: skip
+    # full tables, each measured and fitted by four models: the run (a minute or more)
+    # outlasts the interrupt on an idle machine too (lambert alone ended before it there)
+    command = [sys.executable, "-m", "cli", "fit", "--catalog", "--models",
+               "lambert,ggx,gltf,gltf-clearcoat", "--workers", "1", "--out-dir", str(out)]  # fmt: skip
     process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
     parent = psutil.Process(process.pid)
     started: dict[int, psutil.Process] = {}
