@@ -210,12 +210,6 @@ def busy(process: psutil.Process) -> bool:
         return False
 
 
-def _default_interrupt() -> None:
-    """In the child before it starts: SIGINT delivered and at its default action."""
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 def test_cli_interrupt_cancels_and_leaves_no_process(tmp_path):
     """SIGINT to `brdf-fit fit --workers 1` mid-run: exit 130, no tables, and none of the
     processes it started (workers, their helpers) outlives it."""
@@ -223,11 +217,9 @@ def test_cli_interrupt_cancels_and_leaves_no_process(tmp_path):
     # full tables, each measured and fitted by two models: the run outlasts the interrupt
     command = [sys.executable, "-m", "cli", "fit", "--catalog", "--models", "lambert,ggx",
                "--workers", "1", "--out-dir", str(out)]  # fmt: skip
-    # a user's shell: SIGINT at its default and not blocked, and no XLA flags that another
-    # test of this process set for itself
+    # without the XLA flags another test of this process set for itself
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True, env=env,
-                               preexec_fn=_default_interrupt)  # fmt: skip
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True, env=env)
     parent = psutil.Process(process.pid)
     started: dict[int, psutil.Process] = {}
     deadline = time.monotonic() + 60
