@@ -217,9 +217,14 @@ def test_cli_interrupt_cancels_and_leaves_no_process(tmp_path):
     # full tables, each measured and fitted by two models: the run outlasts the interrupt
     command = [sys.executable, "-m", "cli", "fit", "--catalog", "--models", "lambert,ggx",
                "--workers", "1", "--out-dir", str(out)]  # fmt: skip
-    # without the XLA flags another test of this process set for itself
+    # as from a user's shell: SIGINT not blocked (a child inherits the mask), and without
+    # the XLA flags another test of this process set for itself
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True, env=env)
+    mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    try:
+        process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True, env=env)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
     parent = psutil.Process(process.pid)
     started: dict[int, psutil.Process] = {}
     deadline = time.monotonic() + 60
