@@ -217,14 +217,17 @@ def test_cli_interrupt_cancels_and_leaves_no_process(tmp_path):
     # full tables, each measured and fitted by two models: the run outlasts the interrupt
     command = [sys.executable, "-m", "cli", "fit", "--catalog", "--models", "lambert,ggx",
                "--workers", "1", "--out-dir", str(out)]  # fmt: skip
-    # as from a user's shell: SIGINT not blocked (a child inherits the mask), and without
-    # the XLA flags another test of this process set for itself
+    # as from a user's terminal: SIGINT neither ignored (a suite started in the background
+    # of a non-interactive shell ignores it, and an ignored signal stays ignored across
+    # exec) nor blocked, and without the XLA flags another test of this process set
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    handler = signal.signal(signal.SIGINT, signal.default_int_handler)
     mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     try:
         process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True, env=env)
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        signal.signal(signal.SIGINT, handler)
     parent = psutil.Process(process.pid)
     started: dict[int, psutil.Process] = {}
     deadline = time.monotonic() + 60
